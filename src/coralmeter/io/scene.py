@@ -1,0 +1,262 @@
+"""Scene folders: images, masks, depth and cameras in nerfstudio's ``transforms.json`` convention.
+
+Cameras are pinhole, ``transform_matrix`` is camera-to-world with OpenGL axes (the camera
+looks down its -Z axis, +Y is up, +X right). Depth maps are float32 z-depth along the camera
+axis (positive, in scene units), 0 where there is no surface.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from PIL import Image
+
+from coralmeter.errors import CoralmeterError
+from coralmeter.io.atomic import atomic_path, write_json
+
+OPENGL_TO_OPENCV = np.diag([1.0, -1.0, -1.0, 1.0])
+
+
+@dataclass
+class Camera:
+    """A pinhole camera.
+
+    Attributes:
+        width: image width in pixels.
+        height: image height in pixels.
+        fl_x: focal length along x, pixels.
+        fl_y: focal length along y, pixels.
+        cx: principal point x, pixels (0 = left edge of the first pixel).
+        cy: principal point y, pixels (0 = top edge of the first pixel).
+        camera_to_world: 4x4 camera-to-world matrix, OpenGL axes.
+    """
+
+    width: int
+    height: int
+    fl_x: float
+    fl_y: float
+    cx: float
+    cy: float
+    camera_to_world: np.ndarray
+
+    @property
+    def intrinsics(self) -> np.ndarray:
+        """3x3 K matrix (OpenCV convention: +y down in the image)."""
+        return np.array([[self.fl_x, 0.0, self.cx], [0.0, self.fl_y, self.cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def world_to_camera(self) -> np.ndarray:
+        return np.linalg.inv(self.camera_to_world)
+
+    @property
+    def position(self) -> np.ndarray:
+        return self.camera_to_world[:3, 3].copy()
+
+    @property
+    def fov_y_degrees(self) -> float:
+        return float(np.degrees(2.0 * np.arctan(self.height / (2.0 * self.fl_y))))
+
+    def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Project world points to pixel coordinates.
+
+        Shape:
+            points: (N, 3) world coordinates.
+            returns: (N, 2) pixel coordinates (u right, v down) and (N,) z-depth (positive in
+            front of the camera).
+        """
+        homogeneous = np.c_[points, np.ones(len(points))]
+        cam = (self.world_to_camera @ homogeneous.T).T[:, :3]
+        depth = -cam[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = self.fl_x * cam[:, 0] / depth + self.cx
+            v = -self.fl_y * cam[:, 1] / depth + self.cy
+        return np.c_[u, v], depth
+
+    def pixel_rays(self) -> tuple[np.ndarray, np.ndarray]:
+        """World-space rays through every pixel centre, row-major.
+
+        Shape:
+            returns: origins (H*W, 3) and unit directions (H*W, 3); the direction's component
+            along the camera's viewing axis is ``1 / norm`` of the unnormalised ray, so
+            z-depth = hit distance * ``(direction . forward)``.
+        """
+        v, u = np.mgrid[0 : self.height, 0 : self.width]
+        x = (u.ravel() + 0.5 - self.cx) / self.fl_x
+        y = -(v.ravel() + 0.5 - self.cy) / self.fl_y
+        directions_cam = np.c_[x, y, -np.ones_like(x)]
+        rotation = self.camera_to_world[:3, :3]
+        directions = directions_cam @ rotation.T
+        directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+        origins = np.broadcast_to(self.position, directions.shape).copy()
+        return origins, directions
+
+    def unproject(self, depth: np.ndarray) -> np.ndarray:
+        """World points for every pixel with depth > 0.
+
+        Shape:
+            depth: (H, W) z-depth.
+            returns: (M, 3) world points, row-major order of the valid pixels.
+        """
+        v, u = np.nonzero(depth > 0)
+        z = depth[v, u].astype(np.float64)
+        x = (u + 0.5 - self.cx) / self.fl_x * z
+        y = -(v + 0.5 - self.cy) / self.fl_y * z
+        cam = np.c_[x, y, -z, np.ones_like(z)]
+        return (self.camera_to_world @ cam.T).T[:, :3]
+
+    @property
+    def forward(self) -> np.ndarray:
+        """Unit viewing direction in world space."""
+        return -self.camera_to_world[:3, 2] / np.linalg.norm(self.camera_to_world[:3, 2])
+
+
+@dataclass
+class Frame:
+    """One view of a scene."""
+
+    camera: Camera
+    image_path: Path | None = None
+    mask_path: Path | None = None
+    depth_path: Path | None = None
+
+    def load_image(self) -> np.ndarray:
+        """(H, W, 3) uint8 RGB."""
+        if self.image_path is None:
+            raise CoralmeterError("scene frame has no image: render without --no-rgb")
+        return np.asarray(Image.open(self.image_path).convert("RGB"))
+
+    def load_mask(self) -> np.ndarray:
+        """(H, W) bool, True on the coral."""
+        if self.mask_path is None:
+            raise CoralmeterError("scene frame has no mask_path: give masks in transforms.json")
+        return np.asarray(Image.open(self.mask_path).convert("L")) >= 128
+
+    def load_depth(self) -> np.ndarray:
+        """(H, W) float32 z-depth, 0 = none."""
+        if self.depth_path is None:
+            raise CoralmeterError("scene frame has no depth_file_path: use an image-based extractor")
+        return np.load(self.depth_path).astype(np.float32)
+
+
+@dataclass
+class Scene:
+    """A scene folder read into memory (images are loaded lazily per frame).
+
+    Attributes:
+        root: the scene folder.
+        frames: the views.
+        unit_cm: length of one scene unit in centimetres when the capture is metric, else None.
+        meta: any other top-level keys of transforms.json.
+    """
+
+    root: Path
+    frames: list[Frame]
+    unit_cm: float | None = None
+    meta: dict[str, Any] = field(default_factory=dict)
+
+
+_INTRINSIC_KEYS = ("w", "h", "fl_x", "fl_y", "cx", "cy")
+
+
+def load_scene(root: str | Path) -> Scene:
+    """Read a scene folder's ``transforms.json``.
+
+    Raises:
+        CoralmeterError: when the folder or its cameras are missing or malformed.
+    """
+    root = Path(root)
+    path = root / "transforms.json"
+    if not path.is_file():
+        raise CoralmeterError(f"{root} is not a scene folder: {path.name} is missing (see README, 'Scene folder')")
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as error:
+        raise CoralmeterError(f"{path} is not valid JSON ({error.msg} at line {error.lineno}): fix or re-export it")
+    camera_model = data.get("camera_model", "OPENCV")
+    if camera_model not in ("OPENCV", "PINHOLE", "SIMPLE_PINHOLE"):
+        raise CoralmeterError(f"{path}: camera_model {camera_model!r} is not supported: undistort the images to PINHOLE first")
+    frames = []
+    for index, raw in enumerate(data.get("frames", [])):
+        intrinsics = {}
+        for key in _INTRINSIC_KEYS:
+            value = raw.get(key, data.get(key))
+            if value is None:
+                raise CoralmeterError(f"{path}: frame {index} has no '{key}' (neither per frame nor global)")
+            intrinsics[key] = float(value)
+        if "transform_matrix" not in raw:
+            raise CoralmeterError(f"{path}: frame {index} has no transform_matrix")
+        matrix = np.asarray(raw["transform_matrix"], dtype=np.float64)
+        if matrix.shape != (4, 4):
+            raise CoralmeterError(f"{path}: frame {index} transform_matrix is {matrix.shape}, not 4x4")
+        camera = Camera(
+            width=int(intrinsics["w"]), height=int(intrinsics["h"]),
+            fl_x=intrinsics["fl_x"], fl_y=intrinsics["fl_y"], cx=intrinsics["cx"], cy=intrinsics["cy"],
+            camera_to_world=matrix,
+        )
+        frames.append(Frame(
+            camera=camera,
+            image_path=_resolve(root, raw.get("file_path")),
+            mask_path=_resolve(root, raw.get("mask_path")),
+            depth_path=_resolve(root, raw.get("depth_file_path")),
+        ))
+    if not frames:
+        raise CoralmeterError(f"{path} has no frames")
+    scale = data.get("scale") or {}
+    unit_cm = scale.get("unit_cm") if isinstance(scale, dict) else None
+    meta = {key: value for key, value in data.items() if key not in ("frames", "scale", *_INTRINSIC_KEYS)}
+    return Scene(root=root, frames=frames, unit_cm=None if unit_cm is None else float(unit_cm), meta=meta)
+
+
+def _resolve(root: Path, relative: str | None) -> Path | None:
+    if relative is None:
+        return None
+    path = root / relative
+    if not path.exists() and path.suffix == "" and path.with_suffix(".png").exists():
+        path = path.with_suffix(".png")
+    return path
+
+
+def write_transforms(root: str | Path, frames: list[dict[str, Any]], cameras: list[Camera],
+                     unit_cm: float | None = None, extra: dict[str, Any] | None = None) -> None:
+    """Write ``transforms.json`` for ``cameras``; ``frames`` holds each frame's file paths.
+
+    Intrinsics shared by all cameras are written once at the top level, as nerfstudio does.
+    """
+    first = cameras[0]
+    shared = all(
+        (c.width, c.height, c.fl_x, c.fl_y, c.cx, c.cy) == (first.width, first.height, first.fl_x, first.fl_y, first.cx, first.cy)
+        for c in cameras
+    )
+    data: dict[str, Any] = {"camera_model": "OPENCV"}
+    if shared:
+        data.update(w=first.width, h=first.height, fl_x=first.fl_x, fl_y=first.fl_y, cx=first.cx, cy=first.cy)
+    out_frames = []
+    for paths, camera in zip(frames, cameras, strict=True):
+        entry = dict(paths)
+        if not shared:
+            entry.update(w=camera.width, h=camera.height, fl_x=camera.fl_x, fl_y=camera.fl_y, cx=camera.cx, cy=camera.cy)
+        entry["transform_matrix"] = np.asarray(camera.camera_to_world, dtype=float).tolist()
+        out_frames.append(entry)
+    data["frames"] = out_frames
+    if unit_cm is not None:
+        data["scale"] = {"unit_cm": float(unit_cm)}
+    if extra:
+        data.update(extra)
+    write_json(Path(root) / "transforms.json", data)
+
+
+def save_png(path: str | Path, array: np.ndarray) -> None:
+    """Save a uint8 image (H, W) or (H, W, 3) as PNG, atomically."""
+    with atomic_path(path) as tmp:
+        Image.fromarray(array).save(tmp, format="PNG")
+
+
+def save_npy(path: str | Path, array: np.ndarray) -> None:
+    """Save an array as .npy, atomically."""
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as handle:
+            np.save(handle, array)
