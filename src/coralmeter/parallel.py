@@ -1,0 +1,95 @@
+"""Run independent per-coral tasks locally (a process pool) or on a cluster (submitit/SLURM)."""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any, Callable, Iterable, Sequence
+
+from tqdm.auto import tqdm
+
+from coralmeter.errors import CoralmeterError, MissingExtraError
+
+LAUNCHERS = ("local", "slurm", "submitit-local")
+
+
+def run_tasks(
+    function: Callable[[Any], Any],
+    items: Sequence[Any],
+    workers: int = 1,
+    launcher: str = "local",
+    description: str = "",
+    log_dir: str | Path | None = None,
+    slurm: dict[str, Any] | None = None,
+    progress: bool = True,
+) -> list[Any]:
+    """Apply ``function`` to each item and return the results in item order.
+
+    Args:
+        function: a picklable top-level function of one argument.
+        items: the per-task arguments.
+        workers: processes for the local launcher (1 = run in this process).
+        launcher: "local" (process pool), "slurm" (submitit on a SLURM cluster) or
+            "submitit-local" (submitit's local executor, for testing the cluster path).
+        description: progress bar label.
+        log_dir: where submitit writes its logs (default ``./submitit_logs``).
+        slurm: extra ``update_parameters`` for the submitit executor (partition, timeout, ...).
+        progress: show a progress bar.
+    """
+    items = list(items)
+    if launcher not in LAUNCHERS:
+        raise CoralmeterError(f"unknown launcher {launcher!r}: choose one of {', '.join(LAUNCHERS)}")
+    if workers < 1:
+        raise CoralmeterError(f"--workers must be at least 1, got {workers}")
+    if launcher != "local":
+        return _run_submitit(function, items, launcher, description, log_dir, slurm or {}, progress)
+    bar = tqdm(total=len(items), desc=description, disable=not progress or not items, unit="coral")
+    results: list[Any] = [None] * len(items)
+    if workers == 1 or len(items) <= 1:
+        for index, item in enumerate(items):
+            results[index] = function(item)
+            bar.update()
+    else:
+        with ProcessPoolExecutor(max_workers=min(workers, len(items)), initializer=_single_thread) as pool:
+            futures = {pool.submit(function, item): index for index, item in enumerate(items)}
+            for future in as_completed(futures):
+                results[futures[future]] = future.result()
+                bar.update()
+    bar.close()
+    return results
+
+
+def _single_thread() -> None:
+    """Worker processes use one BLAS/torch thread each so that N workers use N cores."""
+    os.environ["OMP_NUM_THREADS"] = "1"
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:
+        pass
+
+
+def _run_submitit(function, items, launcher, description, log_dir, slurm, progress) -> list[Any]:
+    try:
+        import submitit
+    except ImportError as error:
+        raise MissingExtraError("submitit", "slurm", "cluster launchers") from error
+    folder = Path(log_dir or "submitit_logs")
+    if launcher == "slurm":
+        executor = submitit.AutoExecutor(folder=folder, cluster="slurm")
+    else:
+        executor = submitit.LocalExecutor(folder=folder)
+    executor.update_parameters(timeout_min=slurm.pop("timeout_min", 60), **slurm)
+    jobs = executor.map_array(function, items)
+    results = []
+    for job in tqdm(jobs, desc=description, disable=not progress, unit="coral"):
+        results.append(job.result())
+    return results
+
+
+def chunked(items: Iterable[Any], size: int) -> list[list[Any]]:
+    """Split ``items`` into lists of at most ``size``."""
+    items = list(items)
+    return [items[start : start + size] for start in range(0, len(items), size)]
