@@ -1,0 +1,32 @@
+"""Regression metrics as in DESIGN.md (MAPE in percent) plus IQR and σ coverage."""
+
+from __future__ import annotations
+
+import numpy as np
+
+Z_90 = 1.6448536269514722
+
+
+def regression_metrics(truth: np.ndarray, predicted: np.ndarray, std: np.ndarray | None = None) -> dict[str, float]:
+    """MAE, MAPE (mean, median, IQR; %), RMSE, n, and with ``std`` the coverage of μ ± σ and μ ± 1.645σ.
+
+    Shape:
+        truth, predicted, std: (n,)
+    """
+    truth, predicted = np.asarray(truth, float), np.asarray(predicted, float)
+    error = predicted - truth
+    percent = 100.0 * np.abs(error) / truth
+    metrics = {
+        "mae": float(np.mean(np.abs(error))),
+        "mape_mean": float(np.mean(percent)),
+        "mape_median": float(np.median(percent)),
+        "mape_iqr": float(np.subtract(*np.percentile(percent, [75, 25]))),
+        "rmse": float(np.sqrt(np.mean(error**2))),
+        "n": int(len(truth)),
+    }
+    if std is not None:
+        z = np.abs(error) / np.maximum(np.asarray(std, float), 1e-12)
+        metrics["coverage_1sigma"] = float(np.mean(z <= 1.0))
+        metrics["coverage_90"] = float(np.mean(z <= Z_90))
+        metrics["mean_std_percent"] = float(np.mean(100.0 * np.asarray(std, float) / truth))
+    return metrics

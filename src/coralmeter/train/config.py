@@ -1,0 +1,123 @@
+"""Training configuration and its named presets (``paper``, ``cpu``, ``tiny``)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from coralmeter.errors import CoralmeterError
+from coralmeter.train.data import PointSampling
+
+
+@dataclass
+class ModelSettings:
+    """Which network and how large."""
+
+    backbone: str = "dgcnn"
+    """Decoder architecture: dgcnn (paper), gcn, gin, sage, pointtransformer, pointmlp."""
+    k: int = 30
+    """Neighbours per point in the kNN graph."""
+    channels: tuple[int, ...] = (64, 64, 128, 256, 256)
+    """Output channels of the graph blocks."""
+    embedding: int = 1024
+    """Channels of the per-point embedding before global max pooling."""
+    hidden: tuple[int, ...] = (512, 128)
+    """Hidden sizes of the regression MLP."""
+    dropout: float = 0.3
+    """Dropout in the regression MLP."""
+    shared_backbone: bool = False
+    """One backbone with two heads instead of two separate networks (the paper's choice)."""
+
+
+@dataclass
+class TrainConfig:
+    """Everything that decides a training run; written beside its outputs as config.json."""
+
+    preset: str = "cpu"
+    """Name of the preset these values started from."""
+    extractor: str = "depth"
+    """Which points/<extractor>.npz the model learns from."""
+    model: ModelSettings = field(default_factory=ModelSettings)
+    sampling: PointSampling = field(default_factory=PointSampling)
+    volume_loss: str = "loss5"
+    """Hybrid loss preset for volume (the paper's best)."""
+    area_loss: str = "loss6"
+    """Hybrid loss preset for surface area (the paper's best)."""
+    batch_size: int = 1
+    """Corals per step."""
+    lr: float = 1.6e-4
+    """AdamW learning rate."""
+    weight_decay: float = 1e-4
+    """AdamW weight decay."""
+    t_max: int = 60
+    """Cosine annealing period, epochs."""
+    eta_min: float = 2e-6
+    """Cosine annealing floor."""
+    max_epochs: int = 650
+    """Upper bound on epochs."""
+    patience: int = 35
+    """Early stopping: epochs without validation improvement."""
+    augment: bool = True
+    """Random bbox-preserving symmetries (quarter turns about z, mirror) during training."""
+    seed: int = 0
+    """Seed of weights and point subsets."""
+    num_workers: int = 0
+    """DataLoader worker processes."""
+    devices: int = 1
+    """Processes (CPU) or GPUs; > 1 trains with DDP."""
+    num_nodes: int = 1
+    """Machines for multi-node DDP."""
+    accelerator: str = "auto"
+    """Lightning accelerator: auto, cpu or gpu."""
+    strategy: str = "auto"
+    """Lightning strategy; "ddp" (or "ddp_spawn") for several devices, gloo on CPU."""
+    max_time_minutes: float | None = None
+    """Stop after this wall time (the best checkpoint so far is kept)."""
+    limit_train_batches: int | float = 1.0
+    """Lightning's limit on training batches per epoch (tests)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "TrainConfig":
+        data = dict(data)
+        model = ModelSettings(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.pop("model", {}).items()})
+        sampling = PointSampling(**data.pop("sampling", {}))
+        known = {f.name for f in dataclasses.fields(cls)}
+        return cls(model=model, sampling=sampling, **{k: v for k, v in data.items() if k in known})
+
+
+def _paper() -> TrainConfig:
+    return TrainConfig(preset="paper", sampling=PointSampling(n_points=40_000, max_stored_points=200_000))
+
+
+def _cpu() -> TrainConfig:
+    # Shrunk so that about 1 000 corals train in under an hour on 2 CPU cores: fewer points,
+    # neighbours and channels, batches of 16 with a larger learning rate, a shorter schedule.
+    return TrainConfig(
+        preset="cpu",
+        model=ModelSettings(k=16, channels=(32, 32, 64, 128, 128), embedding=256, hidden=(256, 64), dropout=0.3),
+        sampling=PointSampling(n_points=1024, max_stored_points=40_000),
+        batch_size=16, lr=2e-3, weight_decay=1e-4, t_max=40, eta_min=2e-5, max_epochs=40, patience=12,
+    )
+
+
+def _tiny() -> TrainConfig:
+    return TrainConfig(
+        preset="tiny",
+        model=ModelSettings(k=8, channels=(8, 8, 16), embedding=32, hidden=(16,), dropout=0.0),
+        sampling=PointSampling(n_points=128, max_stored_points=2_000),
+        batch_size=2, lr=1e-3, t_max=2, eta_min=1e-5, max_epochs=2, patience=2,
+    )
+
+
+PRESETS = {"paper": _paper, "cpu": _cpu, "tiny": _tiny}
+
+
+def preset(name: str) -> TrainConfig:
+    """A fresh config for a named preset."""
+    if name not in PRESETS:
+        raise CoralmeterError(f"unknown preset {name!r}: choose one of {', '.join(PRESETS)}")
+    return PRESETS[name]()
