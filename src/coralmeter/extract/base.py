@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import json
+import logging
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Literal
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from coralmeter.errors import CoralmeterError
 from coralmeter.io.atomic import save_npz
@@ -78,4 +80,169 @@ def _json_default(value: Any) -> Any:
 
 
 Extractor = Callable[..., PointCloud]
-"""An extractor: ``extractor(scene_dir, **options) -> PointCloud``."""
+"""An extractor: ``extractor(scene_dir, options) -> PointCloud`` (options: its dataclass)."""
+
+logger = logging.getLogger(__name__)
+
+SELECTIONS = ("all", "top25")
+DOWNSAMPLERS = ("voxel", "random")
+
+
+@dataclass
+class ExtractOptions:
+    """Settings every extractor shares: point selection and the per-scene point cap."""
+
+    selection: Literal["all", "top25"] = "all"
+    """Keep all points, or only the 25 % with the highest confidence (the paper's ablation)."""
+    max_points: int = 200_000
+    """Cap on the points written per scene, to keep files small (0 = no cap). Fixed-count
+    subsampling for the model is done at training time, not here."""
+    downsample: Literal["voxel", "random"] = "voxel"
+    """How the cap is applied: one point (the most confident) per voxel of an adaptive grid,
+    which keeps the cloud's extent and evens out its density, or a uniform random subset."""
+    seed: int = 0
+    """Seed for every random choice of the extractor."""
+
+    def validate(self) -> None:
+        """Raise a user error for settings out of range."""
+        if self.selection not in SELECTIONS:
+            raise CoralmeterError(f"unknown selection {self.selection!r}: choose one of {', '.join(SELECTIONS)}")
+        if self.downsample not in DOWNSAMPLERS:
+            raise CoralmeterError(f"unknown downsample {self.downsample!r}: choose one of {', '.join(DOWNSAMPLERS)}")
+        if self.max_points < 0:
+            raise CoralmeterError(f"max_points must be 0 (no cap) or positive, got {self.max_points}")
+
+
+def robust_bounds(points: np.ndarray, k: int = 8, factor: float = 3.0,
+                  sample: int = 100_000, seed: int = 0) -> tuple[np.ndarray, float, np.ndarray]:
+    """Centre and scale of a cloud from the bounding box of its inliers.
+
+    A point is an outlier when the distance to its ``k``-th nearest neighbour exceeds
+    ``factor`` times the median of that distance over the cloud: surface samples sit at
+    roughly the sampling spacing from their neighbours, while stray points (flying pixels,
+    background leaks, far-flung noise) are isolated. The bbox of the inliers is exact
+    (min/max, no quantile trim), so clean clouds keep their true extent and a few strays
+    cannot stretch it. Neighbours are searched among at most ``sample`` random points, and
+    every point is tested against them, so the cost is bounded for large clouds.
+
+    Args:
+        points: the cloud.
+        k: which neighbour's distance is tested.
+        factor: outlier threshold, in multiples of the median k-th neighbour distance.
+        sample: size of the reference subset for the neighbour search.
+        seed: seed for that subset.
+
+    Returns:
+        centre (3,) float64 (the inlier bbox's midpoint), scale (its largest side) and the
+        inlier mask (N,) bool.
+
+    Shape:
+        points: (N, 3).
+    """
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(points) == 0:
+        raise CoralmeterError("the extracted point cloud is empty: check the scene's masks and depth maps")
+    inliers = np.ones(len(points), dtype=bool)
+    if len(points) > k + 1:
+        rng = np.random.default_rng(seed)
+        reference = points if len(points) <= sample else points[rng.choice(len(points), sample, replace=False)]
+        # a point of the reference set finds itself first, hence k + 1 neighbours; a sparser
+        # reference set spaces all neighbours out alike, which the ratio test does not mind
+        distance, _ = cKDTree(reference).query(points, k=k + 1, workers=-1)
+        kth = distance[:, -1]
+        inliers = kth <= factor * float(np.median(kth))
+        logger.debug("robust bounds: %d of %d points are outliers", (~inliers).sum(), len(points))
+        if not inliers.any():
+            inliers[:] = True
+    lower = points[inliers].min(axis=0)
+    upper = points[inliers].max(axis=0)
+    scale = float((upper - lower).max())
+    if scale <= 0:
+        raise CoralmeterError("the extracted point cloud has zero extent: check the scene's cameras and masks")
+    return (lower + upper) / 2.0, scale, inliers
+
+
+def select_points(confidence: np.ndarray, selection: str) -> np.ndarray:
+    """Indices of the points kept by ``selection`` ("all", or "top25": the most confident quarter).
+
+    Shape:
+        confidence: (N,).
+        returns: (M,) int64 indices, M = N or ceil(N / 4).
+    """
+    if selection not in SELECTIONS:
+        raise CoralmeterError(f"unknown selection {selection!r}: choose one of {', '.join(SELECTIONS)}")
+    count = len(confidence)
+    if selection == "all":
+        return np.arange(count)
+    keep = int(np.ceil(count / 4))
+    return np.sort(np.argsort(-np.asarray(confidence), kind="stable")[:keep])
+
+
+def downsample(points: np.ndarray, confidence: np.ndarray, max_points: int,
+               method: str = "voxel", seed: int = 0) -> np.ndarray:
+    """Indices of at most ``max_points`` points (all of them when already under the cap).
+
+    "voxel" keeps the most confident point of each occupied voxel of a grid whose size is
+    adapted (a few passes, as occupancy of a surface grows like 1/size²) until the count
+    fits; "random" draws a uniform subset.
+
+    Shape:
+        points: (N, 3); confidence: (N,); returns: (M,) int64 indices, M <= max_points.
+    """
+    count = len(points)
+    if max_points <= 0 or count <= max_points:
+        return np.arange(count)
+    rng = np.random.default_rng(seed)
+    if method == "random":
+        return np.sort(rng.choice(count, max_points, replace=False))
+    if method != "voxel":
+        raise CoralmeterError(f"unknown downsample {method!r}: choose one of {', '.join(DOWNSAMPLERS)}")
+    order = np.argsort(-confidence, kind="stable")
+    ordered = points[order].astype(np.float64)
+    lower = np.quantile(ordered, 0.001, axis=0)
+    upper = np.quantile(ordered, 0.999, axis=0)
+    extent = float((upper - lower).max()) or 1.0
+    size = extent / np.sqrt(max_points / 6.0)
+    # occupancy ~ size**-p with p near 2 for a surface; p is re-estimated after each pass
+    exponent = 2.0
+    best = None
+    previous: tuple[float, int] | None = None
+    for _ in range(8):
+        cells = np.floor((ordered - ordered.min(axis=0)) / size).astype(np.int64)
+        span = cells.max(axis=0) + 1
+        keys = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
+        _, first = np.unique(keys, return_index=True)
+        if len(first) <= max_points:
+            best = first
+            if len(first) >= 0.9 * max_points:
+                break
+        if previous is not None and previous[1] != len(first) and previous[0] != size:
+            exponent = float(np.clip(-np.log(previous[1] / len(first)) / np.log(previous[0] / size), 0.5, 3.0))
+        previous = (size, len(first))
+        size *= (len(first) / (0.95 * max_points)) ** (1.0 / exponent)
+    if best is None:
+        best = first[np.sort(rng.choice(len(first), max_points, replace=False))]
+    return np.sort(order[best])
+
+
+def finish_cloud(points: np.ndarray, confidence: np.ndarray, options: ExtractOptions,
+                 meta: dict[str, Any]) -> PointCloud:
+    """Cap, normalise and select: the steps every extractor ends with.
+
+    The robust centre and scale are computed after the cap but before the selection, so
+    "top25" clouds share the normalisation of the full cloud.
+
+    Shape:
+        points: (N, 3); confidence: (N,).
+    """
+    points = np.asarray(points, dtype=np.float32).reshape(-1, 3)
+    confidence = np.asarray(confidence, dtype=np.float32).reshape(-1)
+    if len(points) == 0:
+        raise CoralmeterError(f"{meta.get('extractor', 'the extractor')} produced no points: check the scene's masks and depth maps")
+    kept = downsample(points, confidence, options.max_points, options.downsample, options.seed)
+    points, confidence = points[kept], confidence[kept]
+    centre, scale, inliers = robust_bounds(points, seed=options.seed)
+    chosen = select_points(confidence, options.selection)
+    meta = {**meta, "n_points": int(len(chosen)), "n_before_selection": int(len(points)),
+            "n_outliers_for_scale": int((~inliers).sum()), "normalization": "inlier bbox (k=8 neighbour ratio test, factor 3)"}
+    return PointCloud(points=points[chosen], confidence=confidence[chosen], centre=centre, scale=scale, meta=meta)
