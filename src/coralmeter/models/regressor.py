@@ -1,0 +1,131 @@
+"""The coral regressor: decoders for volume and surface area, each with an uncertainty.
+
+Parametrisation (so one network trains stably on targets spanning orders of magnitude):
+
+- a head's raw outputs are ``m`` (log-space mean) and ``s`` (log-space log variance);
+- ``mu = exp(m + log_prior)``, with ``log_prior`` a per-target buffer holding the log of a
+  typical target value (:meth:`CoralRegressor.set_target_prior`, e.g. the training median),
+  so an untrained head already predicts the right order of magnitude;
+- ``log_var = s + 2 log mu``: the delta method, ``Var[y] ≈ mu² Var[log y]``, turns the
+  log-space variance into the linear-space one;
+- ``m`` is soft-clamped to ``[-10, 10]`` around the prior and ``s`` to ``[-12, 8]``
+  (:func:`soft_clamp`), which keeps ``exp`` finite without stopping gradients near the range.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from coralmeter.models import BACKBONES
+from coralmeter.models.base import BackboneConfig, RegressionHead
+
+TARGETS = ("volume", "surface_area")
+"""Regressed quantities, in output order."""
+LOG_MEAN_RANGE = (-10.0, 10.0)
+"""Soft range of the head's log-space mean offset from the prior."""
+LOG_VARIANCE_RANGE = (-12.0, 8.0)
+"""Soft range of the head's log-space log variance."""
+
+
+def soft_clamp(x: Tensor, low: float, high: float) -> Tensor:
+    """Smooth clamp ``low + softplus(x - low) - softplus(x - high)``, inside (low, high).
+
+    Close to the identity well inside the range, with a gradient that never vanishes abruptly.
+
+    Shape:
+        - x: any
+        - output: same as x
+    """
+    return low + F.softplus(x - low) - F.softplus(x - high)
+
+
+class CoralRegressor(nn.Module):
+    """Volume and surface-area regressor with per-target uncertainty.
+
+    Args:
+        backbone: decoder name, a key of :data:`coralmeter.models.BACKBONES`.
+        config: the backbone's config; its defaults when None. ``config.in_channels`` picks
+            the input features: 4 = xyz + confidence, 3 = xyz only (a 4-column input then has
+            its confidence column ignored).
+        shared_backbone: one backbone with one head per target; by default each target has
+            its own backbone and head (the paper's choice).
+
+    Shape:
+        - x: (B, N, 3 or 4), normalised xyz (bbox max side 1, centred) then confidence
+        - output: {"volume": (mu, log_var), "surface_area": (mu, log_var)}, each (B,):
+          ``mu > 0`` the linear-space mean and ``log_var`` the linear-space log variance
+    """
+
+    def __init__(self, backbone: str = "dgcnn", config: BackboneConfig | None = None, shared_backbone: bool = False):
+        super().__init__()
+        if backbone not in BACKBONES:
+            raise ValueError(f"unknown backbone {backbone!r}: choose one of {', '.join(BACKBONES)}")
+        backbone_class, config_class = BACKBONES[backbone]
+        config = config or config_class()
+        self.backbone_name, self.config, self.shared_backbone = backbone, config, shared_backbone
+        if shared_backbone:
+            self.backbone = backbone_class(config)
+            feature_dim = self.backbone.out_dim
+        else:
+            self.backbones = nn.ModuleDict({target: backbone_class(config) for target in TARGETS})
+            feature_dim = self.backbones[TARGETS[0]].out_dim
+        self.heads = nn.ModuleDict({
+            target: RegressionHead(feature_dim, config.head_hidden, config.dropout, config.negative_slope)
+            for target in TARGETS
+        })
+        with torch.no_grad():
+            # Small last layers: an untrained regressor predicts close to the prior.
+            for head in self.heads.values():
+                head.mlp[-1].weight.mul_(0.1)
+                head.mlp[-1].bias.zero_()
+        self.register_buffer("log_prior", torch.zeros(len(TARGETS)))
+
+    def set_target_prior(self, volume: float, surface_area: float) -> None:
+        """Set the typical target values (e.g. training medians) that ``mu`` is relative to."""
+        for name, value in (("volume", volume), ("surface_area", surface_area)):
+            if not value > 0 or not math.isfinite(value):
+                raise ValueError(f"the {name} prior must be a positive number, got {value}")
+        self.log_prior.copy_(torch.tensor([math.log(volume), math.log(surface_area)]))
+
+    def target_prior(self) -> dict[str, float]:
+        """The typical target values, as given to :meth:`set_target_prior`."""
+        return {target: math.exp(float(value)) for target, value in zip(TARGETS, self.log_prior)}
+
+    def forward(self, x: Tensor) -> dict[str, tuple[Tensor, Tensor]]:
+        """Mean and log variance of each target, in linear space."""
+        if x.dim() == 3 and x.shape[-1] == 4 and self.config.in_channels == 3:
+            x = x[..., :3]
+        shared = self.backbone(x) if self.shared_backbone else None
+        outputs = {}
+        for number, target in enumerate(TARGETS):
+            feature = shared if shared is not None else self.backbones[target](x)
+            raw = self.heads[target](feature)
+            log_mean = soft_clamp(raw[:, 0], *LOG_MEAN_RANGE) + self.log_prior[number]
+            log_space_log_var = soft_clamp(raw[:, 1], *LOG_VARIANCE_RANGE)
+            outputs[target] = (torch.exp(log_mean), log_space_log_var + 2.0 * log_mean)
+        return outputs
+
+
+def build_regressor(settings: Any, in_channels: int = 4) -> CoralRegressor:
+    """A :class:`CoralRegressor` from flat model settings (the training config's ``model``).
+
+    Args:
+        settings: an object with ``backbone``, ``k``, ``channels``, ``embedding``, ``hidden``,
+            ``dropout`` and ``shared_backbone`` attributes.
+        in_channels: 4 = xyz + confidence, 3 = xyz only.
+    """
+    if settings.backbone not in BACKBONES:
+        raise ValueError(f"unknown backbone {settings.backbone!r}: choose one of {', '.join(BACKBONES)}")
+    config_class = BACKBONES[settings.backbone][1]
+    fields = {field.name for field in dataclasses.fields(config_class)}
+    values = {"in_channels": in_channels, "k": settings.k, "embedding_dim": settings.embedding,
+              "head_hidden": tuple(settings.hidden), "dropout": settings.dropout}
+    if "channels" in fields:
+        values["channels"] = tuple(settings.channels)
+    return CoralRegressor(settings.backbone, config_class(**values), shared_backbone=settings.shared_backbone)
