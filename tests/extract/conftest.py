@@ -12,6 +12,10 @@ from trimesh.ray.ray_pyembree import RayMeshIntersector
 from coralmeter.io.scene import Camera, save_npy, save_png, write_transforms
 
 
+LIGHT = np.array([0.3, 0.2, 0.93]) / np.linalg.norm([0.3, 0.2, 0.93])
+"""Fixed light direction, so a surface point has the same colour in every view."""
+
+
 def normalise(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
     """The dataset convention: bbox max side = 1, bbox centred at the origin."""
     mesh = mesh.copy()
@@ -76,7 +80,7 @@ def render_scene(mesh: trimesh.Trimesh, root: Path, cameras: list[Camera], depth
         shape = (camera.height, camera.width)
         shading = np.zeros((len(origins), 3))
         face = triangles[hit_index]
-        lambert = np.abs((mesh.face_normals[face] * directions[hit_index]).sum(axis=1))
+        lambert = np.abs(mesh.face_normals[face] @ LIGHT)
         shading[hit_index] = albedo[face] * (0.25 + 0.75 * lambert[:, None])
         name = f"{index:03d}"
         entry = {"file_path": f"images/{name}.png"}
