@@ -1,0 +1,199 @@
+"""Render a mesh into a scene folder, and every coral of a dataset that lacks one."""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from coralmeter import __version__
+from coralmeter.errors import CoralmeterError
+from coralmeter.io.atomic import atomic_dir
+from coralmeter.io.dataset import Dataset
+from coralmeter.io.scene import save_npy, save_png, write_transforms
+from coralmeter.parallel import run_tasks
+from coralmeter.render.base import RenderConfig
+from coralmeter.render.cameras import bounding_sphere, make_cameras
+
+log = logging.getLogger(__name__)
+
+RENDER_KEY = "coralmeter_render"
+"""Top-level transforms.json key recording the render settings."""
+
+
+@dataclass
+class RenderTimings:
+    """Seconds spent in each part of rendering one scene."""
+
+    raycast: float = 0.0
+    """Masks and depth (ray casting, or the VTK z-buffer with depth_backend="vtk")."""
+    rgb: float = 0.0
+    """Colour images, including building the plotter."""
+    write: float = 0.0
+    """Encoding and writing files."""
+
+
+def load_mesh(mesh: trimesh.Trimesh | str | Path) -> trimesh.Trimesh:
+    """The mesh itself, or the mesh read from a file (vertex colours kept).
+
+    Raises:
+        CoralmeterError: when the file is missing, unreadable or holds no triangles.
+    """
+    if isinstance(mesh, trimesh.Trimesh):
+        loaded = mesh
+        name = "the mesh"
+    else:
+        path = Path(mesh)
+        name = str(path)
+        if not path.is_file():
+            raise CoralmeterError(f"mesh file {path} does not exist: generate or import the coral first")
+        try:
+            loaded = trimesh.load(path, force="mesh", process=False)
+        except Exception as error:
+            raise CoralmeterError(f"cannot read mesh {path} ({error}): re-export it as PLY, OBJ or STL") from error
+    if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
+        raise CoralmeterError(f"{name} has no triangles: check the mesh file")
+    return loaded
+
+
+def _seed_sequence(config_seed: int, coral_seed: int) -> np.random.SeedSequence:
+    return np.random.SeedSequence([config_seed % 2**63, coral_seed % 2**63])
+
+
+def render_scene(mesh: trimesh.Trimesh | str | Path, scene_dir: str | Path, config: RenderConfig,
+                 seed: int) -> RenderTimings:
+    """Render one mesh into a scene folder, atomically (a failed render leaves no folder).
+
+    Writes ``transforms.json`` (cameras, frame paths, the settings under
+    ``"coralmeter_render"``), ``images/NNN.png`` (RGB, black background; not with
+    ``no_rgb``), ``masks/NNN.png`` (255 = coral) and ``depth/NNN.npy`` (float32 z-depth, 0 =
+    none). The cameras depend only on the seeds and the layout settings, so a ``no_rgb``
+    render has the same cameras as a full one.
+
+    Args:
+        mesh: the mesh or a mesh file.
+        scene_dir: the scene folder to create (replaced if it exists).
+        config: render settings.
+        seed: the coral's seed, combined with ``config.seed``.
+
+    Returns:
+        Seconds per stage.
+
+    Raises:
+        CoralmeterError: on bad settings or an unreadable mesh.
+    """
+    config.validate()
+    mesh = load_mesh(mesh)
+    camera_seed, light_seed = _seed_sequence(config.seed, seed).spawn(2)
+    centre, radius = bounding_sphere(mesh.vertices)
+    cameras = make_cameras(config, centre, radius, np.random.default_rng(camera_seed))
+    timings = RenderTimings()
+    rasteriser = None
+    if not config.no_rgb or config.depth_backend == "vtk":
+        from coralmeter.render.rasterise import VtkRenderer
+
+        start = time.perf_counter()
+        rasteriser = VtkRenderer(mesh, config, np.random.default_rng(light_seed), centre, radius)
+        timings.rgb += time.perf_counter() - start
+    try:
+        with atomic_dir(scene_dir) as folder:
+            frames = _render_views(mesh, cameras, config, rasteriser, folder, timings)
+            start = time.perf_counter()
+            extra = {RENDER_KEY: {**config.to_dict(), "coral_seed": int(seed), "version": __version__}}
+            write_transforms(folder, frames, cameras, extra=extra)
+            timings.write += time.perf_counter() - start
+    finally:
+        if rasteriser is not None:
+            rasteriser.close()
+    log.info("rendered %d views into %s (raycast %.2fs, rgb %.2fs, write %.2fs)", len(cameras), scene_dir,
+             timings.raycast, timings.rgb, timings.write)
+    return timings
+
+
+def _render_views(mesh, cameras, config, rasteriser, folder: Path, timings: RenderTimings) -> list[dict[str, str]]:
+    """Masks and depth of every view, then colour images; returns the frames' file paths."""
+    frames = []
+    masks = []
+    if config.depth_backend == "raycast":
+        from coralmeter.render.raycast import RaycastRenderer
+
+        start = time.perf_counter()
+        caster = RaycastRenderer(mesh)
+        timings.raycast += time.perf_counter() - start
+        views = (caster.render_view(camera) for camera in cameras)
+    else:
+        views = ((depth, depth > 0) for depth in map(rasteriser.depth, cameras))
+    for index in range(len(cameras)):
+        start = time.perf_counter()
+        depth, mask = next(views)
+        timings.raycast += time.perf_counter() - start
+        start = time.perf_counter()
+        name = f"{index:03d}"
+        save_png(folder / "masks" / f"{name}.png", mask.astype(np.uint8) * np.uint8(255))
+        save_npy(folder / "depth" / f"{name}.npy", depth.astype(np.float32, copy=False))
+        timings.write += time.perf_counter() - start
+        frames.append({"mask_path": f"masks/{name}.png", "depth_file_path": f"depth/{name}.npy"})
+        masks.append(mask)
+    if config.no_rgb:
+        return frames
+    for index, (camera, mask, frame) in enumerate(zip(cameras, masks, frames)):
+        start = time.perf_counter()
+        image = rasteriser.rgb(camera)
+        # Pixels whose centre misses the coral are background, so images and masks agree.
+        image[~mask] = 0
+        timings.rgb += time.perf_counter() - start
+        start = time.perf_counter()
+        save_png(folder / "images" / f"{index:03d}.png", image)
+        timings.write += time.perf_counter() - start
+        frame["file_path"] = f"images/{index:03d}.png"
+    return frames
+
+
+def _render_task(task: tuple[str, str, RenderConfig, int]) -> str:
+    """Worker entry point: render one coral; returns the scene folder."""
+    mesh_path, scene_dir, config, seed = task
+    render_scene(mesh_path, scene_dir, config, seed)
+    return scene_dir
+
+
+def render_dataset(dataset_root: str | Path, config: RenderConfig, workers: int = 1, launcher: str = "local",
+                   progress: bool = True) -> list[str]:
+    """Render every coral of a dataset that lacks ``corals/<id>/scene/transforms.json``.
+
+    Each coral's seed in ``corals.csv`` seeds its cameras and lights, so a re-render
+    reproduces the same scene.
+
+    Args:
+        dataset_root: the dataset folder.
+        config: render settings.
+        workers: local processes.
+        launcher: "local", "slurm" or "submitit-local" (see `coralmeter.parallel.run_tasks`).
+        progress: show a progress bar.
+
+    Returns:
+        The ids of the corals rendered now (the others were skipped).
+
+    Raises:
+        CoralmeterError: on bad settings, a missing dataset or a coral without a mesh.
+    """
+    config.validate()
+    dataset = Dataset(dataset_root).require()
+    records = dataset.records()
+    tasks = []
+    ids = []
+    for record in records:
+        if (dataset.scene_dir(record.id) / "transforms.json").is_file():
+            continue
+        mesh_path = dataset.mesh_path(record.id)
+        if not mesh_path.is_file():
+            raise CoralmeterError(f"coral {record.id} has no mesh ({mesh_path}): run 'coralmeter generate' on {dataset.root}")
+        tasks.append((str(mesh_path), str(dataset.scene_dir(record.id)), config, record.seed))
+        ids.append(record.id)
+    log.info("rendering %d corals of %s (%d already rendered)", len(tasks), dataset.root,
+             len(records) - len(tasks))
+    run_tasks(_render_task, tasks, workers=workers, launcher=launcher, description="render", progress=progress)
+    return ids
