@@ -1,0 +1,84 @@
+"""Procedural corals: watertight, normalised, coloured, deterministic, with trustworthy ground truth."""
+
+import numpy as np
+import pytest
+
+from coralmeter.errors import CoralmeterError, MissingExtraError
+from coralmeter.generate import GENERATORS, GenerateConfig, generate_coral, scanline_estimates
+from coralmeter.generate.procedural import MORPHOLOGIES
+
+FORMS = list(MORPHOLOGIES)
+DEFAULT_RESOLUTION = GenerateConfig().resolution
+
+
+def test_at_least_seven_growth_forms():
+    assert len(FORMS) >= 7
+    assert GENERATORS["procedural"]().morphologies == tuple(FORMS)
+
+
+@pytest.mark.parametrize("morphology", FORMS)
+def test_watertight_on_many_seeds_at_low_resolution(morphology):
+    for seed in range(8):
+        mesh = generate_coral(seed, morphology, resolution=40).mesh
+        assert mesh.is_volume, (morphology, seed)
+
+
+@pytest.mark.parametrize("morphology", FORMS)
+def test_watertight_normalised_and_coloured_at_default_resolution(morphology):
+    for seed in (100, 101):
+        coral = generate_coral(seed, morphology, resolution=DEFAULT_RESOLUTION)
+        mesh = coral.mesh
+        assert mesh.is_volume, (morphology, seed)
+        assert len(mesh.split(only_watertight=False)) == 1
+        assert len(mesh.faces) <= 150_000
+        np.testing.assert_allclose(mesh.extents.max(), 1.0, atol=1e-6)
+        np.testing.assert_allclose(mesh.bounds.mean(axis=0), 0.0, atol=1e-6)
+        colours = mesh.visual.vertex_colors
+        assert colours.shape == (len(mesh.vertices), 4)
+        assert colours[:, :3].std(axis=0).min() > 3, "colour should vary over the colony"
+        assert coral.morphology == morphology and coral.seed == seed
+        assert coral.params["resolution"] == DEFAULT_RESOLUTION
+
+
+@pytest.mark.parametrize("morphology", FORMS)
+def test_ground_truth_agrees_with_independent_estimate(morphology):
+    mesh = generate_coral(7, morphology, resolution=64).mesh
+    volume, area = scanline_estimates(mesh, directions=32, lines=240)
+    assert volume == pytest.approx(mesh.volume, rel=5e-3)
+    assert area == pytest.approx(mesh.area, rel=1e-2)
+
+
+def test_colony_stands_on_a_flat_base():
+    mesh = generate_coral(3, "branching", resolution=48).mesh
+    bottom = mesh.vertices[:, 2] < mesh.bounds[0, 2] + 1e-6
+    assert bottom.sum() >= 3, "the base is a flat cut at the lowest z"
+
+
+def test_same_seed_same_mesh_and_different_seed_different_mesh():
+    a = generate_coral(5, "massive", resolution=40).mesh
+    b = generate_coral(5, "massive", resolution=40).mesh
+    c = generate_coral(6, "massive", resolution=40).mesh
+    np.testing.assert_array_equal(a.vertices, b.vertices)
+    np.testing.assert_array_equal(a.faces, b.faces)
+    np.testing.assert_array_equal(a.visual.vertex_colors, b.visual.vertex_colors)
+    assert a.volume != c.volume
+
+
+def test_unknown_morphology_is_a_user_error():
+    with pytest.raises(CoralmeterError, match="unknown morphology 'brainy': choose from branching"):
+        generate_coral(0, "brainy")
+
+
+def test_unknown_generator_is_a_user_error():
+    with pytest.raises(CoralmeterError, match="unknown generator 'blender'"):
+        generate_coral(0, "fan", generator="blender")
+
+
+def test_infinigen_without_blender_names_the_extra():
+    try:
+        import bpy  # noqa: F401
+    except ImportError:
+        with pytest.raises(MissingExtraError, match=r'pip install "coralmeter\[infinigen\]"'):
+            generate_coral(0, "infinigen", generator="infinigen")
+    else:
+        pytest.skip("bpy is installed")
