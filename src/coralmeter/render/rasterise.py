@@ -72,7 +72,9 @@ class VtkRenderer:
         polydata.point_data["RGB"] = vertex_colors(mesh, config.default_color)
         polydata.point_data["Normals"] = np.asarray(mesh.vertex_normals, dtype=np.float32)
         polydata.point_data.active_normals_name = "Normals"
-        self._plotter = pv.Plotter(off_screen=True, window_size=(config.width, config.height), lighting="none")
+        # VTK first tries an X display and logs a warning for each plotter when there is none.
+        with pv.vtk_verbosity("off"):
+            self._plotter = pv.Plotter(off_screen=True, window_size=(config.width, config.height), lighting="none")
         self._plotter.set_background("black")
         self._plotter.disable_anti_aliasing()
         self._anti_aliasing = config.anti_aliasing
