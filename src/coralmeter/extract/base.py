@@ -114,7 +114,9 @@ class ExtractOptions:
 
 
 def robust_bounds(points: np.ndarray, k: int = 8, factor: float = 3.0,
-                  sample: int = 100_000, seed: int = 0) -> tuple[np.ndarray, float, np.ndarray]:
+                  sample: int = 100_000, seed: int = 0,
+                  confidence: np.ndarray | None = None,
+                  min_relative_confidence: float = 0.25) -> tuple[np.ndarray, float, np.ndarray]:
     """Centre and scale of a cloud from the bounding box of its inliers.
 
     A point is an outlier when the distance to its ``k``-th nearest neighbour exceeds
@@ -131,6 +133,10 @@ def robust_bounds(points: np.ndarray, k: int = 8, factor: float = 3.0,
         factor: outlier threshold, in multiples of the median k-th neighbour distance.
         sample: size of the reference subset for the neighbour search.
         seed: seed for that subset.
+        confidence: per-point confidence; points below ``min_relative_confidence`` times
+            the median confidence (an extractor's own flag of an unreliable point, such as a
+            flying pixel at a silhouette) do not count towards the box either.
+        min_relative_confidence: that threshold.
 
     Returns:
         centre (3,) float64 (the inlier bbox's midpoint), scale (its largest side) and the
@@ -151,6 +157,9 @@ def robust_bounds(points: np.ndarray, k: int = 8, factor: float = 3.0,
         distance, _ = cKDTree(reference).query(points, k=k + 1, workers=-1)
         kth = distance[:, -1]
         inliers = kth <= factor * float(np.median(kth))
+        if confidence is not None:
+            confidence = np.asarray(confidence, dtype=np.float64).reshape(-1)
+            inliers &= confidence >= min_relative_confidence * float(np.median(confidence))
         logger.debug("robust bounds: %d of %d points are outliers", (~inliers).sum(), len(points))
         if not inliers.any():
             inliers[:] = True
@@ -241,8 +250,8 @@ def finish_cloud(points: np.ndarray, confidence: np.ndarray, options: ExtractOpt
         raise CoralmeterError(f"{meta.get('extractor', 'the extractor')} produced no points: check the scene's masks and depth maps")
     kept = downsample(points, confidence, options.max_points, options.downsample, options.seed)
     points, confidence = points[kept], confidence[kept]
-    centre, scale, inliers = robust_bounds(points, seed=options.seed)
+    centre, scale, inliers = robust_bounds(points, seed=options.seed, confidence=confidence)
     chosen = select_points(confidence, options.selection)
     meta = {**meta, "n_points": int(len(chosen)), "n_before_selection": int(len(points)),
-            "n_outliers_for_scale": int((~inliers).sum()), "normalization": "inlier bbox (k=8 neighbour ratio test, factor 3)"}
+            "n_outliers_for_scale": int((~inliers).sum()), "normalization": "inlier bbox (k=8 neighbour ratio test, factor 3; confidence >= 0.25 median)"}
     return PointCloud(points=points[chosen], confidence=confidence[chosen], centre=centre, scale=scale, meta=meta)
