@@ -32,13 +32,14 @@ class DepthNoise:
     """Errors of a learned point-map regressor (VGGT-like), applied to the rendered depth.
 
     Defaults are of the size VGGT shows on object-centric captures: a percent-level
-    per-view scale error, a small per-view shift, sub-percent pixel noise, and smeared
+    per-view scale error (0.3 % of depth, about 1.5 % of a colony at the paper's camera
+    distances), a small per-view shift, sub-percent pixel noise, and smeared
     silhouettes where foreground and background depths are blended.
     """
 
-    scale_std: float = 0.01
+    scale_std: float = 0.003
     """Per-view multiplicative depth scale drift: std of the factor around 1."""
-    offset_std: float = 0.005
+    offset_std: float = 0.002
     """Per-view additive depth offset: std, as a fraction of the view's median depth."""
     relative_std: float = 0.002
     """Per-pixel Gaussian depth noise: std as a fraction of the pixel's depth."""
@@ -46,7 +47,7 @@ class DepthNoise:
     """Flying pixels are drawn among the masked pixels within this many pixels of the silhouette."""
     flying_fraction: float = 0.3
     """Share of those silhouette pixels that fly."""
-    flying_extent: float = 0.05
+    flying_extent: float = 0.02
     """A flying pixel's depth is pushed back by a uniform draw in [0, extent] times its depth
     (towards the background, as a regressor blends the two sides of a depth jump)."""
     flying_confidence: float = 0.1
