@@ -68,8 +68,8 @@ class Camera:
             returns: (N, 2) pixel coordinates (u right, v down) and (N,) z-depth (positive in
             front of the camera).
         """
-        homogeneous = np.c_[points, np.ones(len(points))]
-        cam = (self.world_to_camera @ homogeneous.T).T[:, :3]
+        world_to_camera = self.world_to_camera
+        cam = points @ world_to_camera[:3, :3].T.astype(points.dtype, copy=False) + world_to_camera[:3, 3].astype(points.dtype)
         depth = -cam[:, 2]
         with np.errstate(divide="ignore", invalid="ignore"):
             u = self.fl_x * cam[:, 0] / depth + self.cx
