@@ -56,6 +56,7 @@ def predict_scene(scene: str | Path, checkpoint: str | Path | None = None, extra
     from coralmeter.extract import extract_scene
     from coralmeter.io.scene import load_scene
 
+    scene_info = load_scene(scene)
     model = model or load_model(checkpoint)
     trained_on = model.config.extractor
     extractor = extractor or trained_on
@@ -65,7 +66,6 @@ def predict_scene(scene: str | Path, checkpoint: str | Path | None = None, extra
             f"use --extractor {trained_on}, a checkpoint trained on {extractor}, or --force"
         )
     length_cm = parse_length_cm(max_dimension) if max_dimension is not None else None
-    scene_info = load_scene(scene)
     started = time.perf_counter()
     cloud = extract_scene(scene, extractor, **(extractor_options or {}))
     extracted = time.perf_counter()

@@ -26,6 +26,9 @@ def evaluate(dataset_root: str | Path, out: str | Path, checkpoint: str | Path |
             supplement uses 0.02 for volume and 2 for area).
         force: evaluate on another extractor's clouds than the model was trained on.
     """
+    from coralmeter.io.dataset import Dataset
+
+    Dataset(dataset_root).require()
     model = load_model(checkpoint)
     extractor = extractor or model.config.extractor
     if extractor != model.config.extractor and not force:
