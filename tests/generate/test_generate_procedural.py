@@ -48,10 +48,12 @@ def test_ground_truth_agrees_with_independent_estimate(morphology):
     assert area == pytest.approx(mesh.area, rel=1e-2)
 
 
-def test_colony_stands_on_a_flat_base():
-    mesh = generate_coral(3, "branching", resolution=48).mesh
-    bottom = mesh.vertices[:, 2] < mesh.bounds[0, 2] + 1e-6
-    assert bottom.sum() >= 3, "the base is a flat cut at the lowest z"
+@pytest.mark.parametrize("morphology", FORMS)
+def test_colony_stands_on_a_flat_base(morphology):
+    mesh = generate_coral(3, morphology, resolution=64).mesh
+    facing_down = mesh.face_normals[:, 2] < -0.999
+    low = mesh.triangles_center[:, 2] < mesh.bounds[0, 2] + 1e-3
+    assert mesh.area_faces[facing_down & low].sum() > 1e-3, "the base is a flat cut at the lowest z"
 
 
 def test_same_seed_same_mesh_and_different_seed_different_mesh():

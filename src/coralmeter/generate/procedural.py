@@ -68,12 +68,14 @@ def realise(plan: Plan, resolution: int) -> Field:
 
 
 def fit_tubes(tubes: list[Tube], size: float = 1.0) -> list[Tube]:
-    """Scale grown tubes so their longest extent is ``size``, base kept at z = 0; thin ones thickened."""
+    """Scale grown tubes about the origin (where the base pad goes) so their longest extent is ``size``.
+
+    Tubes thinner than ``MIN_RADIUS`` after scaling are thickened to it.
+    """
     lower = np.min([c.min(0) - r.max() for c, r in tubes], axis=0)
     upper = np.max([c.max(0) + r.max() for c, r in tubes], axis=0)
     scale = size / float((upper - lower).max())
-    anchor = np.array([0.5 * (lower[0] + upper[0]), 0.5 * (lower[1] + upper[1]), 0.0])
-    return [((c - anchor) * scale, np.maximum(r * scale, MIN_RADIUS)) for c, r in tubes]
+    return [(c * scale, np.maximum(r * scale, MIN_RADIUS)) for c, r in tubes]
 
 
 def ellipsoid(centre: np.ndarray, axes: np.ndarray, exponent: float = 2.0) -> tuple[np.ndarray, np.ndarray, Distance]:
@@ -192,12 +194,12 @@ def corymbose(rng: np.random.Generator) -> tuple[Plan, dict[str, Any]]:
 def fan(rng: np.random.Generator) -> tuple[Plan, dict[str, Any]]:
     """Sea fan (gorgonian-like): a planar, reticulate net of thin branches on a short stalk."""
     params = {
-        "radius": rng.uniform(0.018, 0.028),
+        "radius": rng.uniform(0.014, 0.028),
         "internode": rng.uniform(0.07, 0.14),
         "branch_angle": rng.uniform(0.6, 1.1),
         "spreading": rng.uniform(0.1, 0.3),
         "bending": rng.uniform(0.05, 0.15),
-        "orders": int(rng.integers(5, 9)),
+        "orders": int(rng.integers(4, 9)),
         "anastomosis": rng.uniform(0.0, 0.8),
         "curvature": rng.uniform(-0.3, 0.3),
     }
@@ -315,7 +317,7 @@ def massive(rng: np.random.Generator) -> tuple[Plan, dict[str, Any]]:
         "flatness": rng.uniform(2.0, 3.2),
         "lobes": rng.uniform(0.0, 0.08),
         "groove_wavelength": rng.uniform(0.06, 0.11),
-        "groove_depth": rng.uniform(0.01, 0.022),
+        "groove_depth": rng.uniform(0.01, 0.03),
         "groove_width": rng.uniform(0.35, 0.7),
     }
     axes = 0.5 * np.array([1.0, params["width_ratio"], 2.0 * params["height_ratio"]])
