@@ -1,0 +1,85 @@
+"""generate → render → extract → train → evaluate → predict, shrunk to run in a minute on CPU."""
+
+import dataclasses
+import json
+
+import pytest
+
+from coralmeter.cli import main
+from coralmeter.extract import extract_dataset
+from coralmeter.generate import GenerateConfig, generate_dataset
+from coralmeter.io.dataset import Dataset
+from coralmeter.render import RenderConfig, render_dataset
+from coralmeter.train import preset
+from coralmeter.train.run import train
+
+SPLITS = ["train"] * 4 + ["val", "test"]
+
+
+@pytest.fixture(scope="module")
+def small_dataset(tmp_path_factory):
+    root = tmp_path_factory.mktemp("e2e") / "dataset"
+    generate_dataset(root, GenerateConfig(count=len(SPLITS), seed=3, resolution=48), progress=False)
+    dataset = Dataset(root)
+    # Fix the split so that a six-coral dataset has train, val and test corals.
+    records = [dataclasses.replace(r, split=s) for r, s in zip(dataset.records(), SPLITS)]
+    dataset.write_records(records)
+    render_dataset(root, RenderConfig(width=64, height=48, views=8, no_rgb=True), progress=False)
+    extract_dataset(root, "depth", options={"noise": True}, progress=False)
+    return root
+
+
+def test_pipeline_end_to_end(small_dataset, tmp_path, capsys):
+    config = preset("tiny")
+    result = train(small_dataset, tmp_path / "run", config, progress=False)
+    assert result.best_checkpoint.is_file() and result.weights.is_file()
+    assert (tmp_path / "run" / "metrics.csv").is_file()
+    assert (tmp_path / "run" / "predictions_val.csv").is_file()
+    assert set(result.calibration) == {"volume", "surface_area"}
+
+    assert main(["evaluate", "--dataset", str(small_dataset), "--checkpoint", str(result.weights),
+                 "--out", str(tmp_path / "eval")]) == 0
+    metrics = json.loads((tmp_path / "eval" / "metrics.json").read_text())
+    for target in ("volume", "surface_area"):
+        assert set(metrics[target]) >= {"mae", "mape_mean", "mape_median", "rmse", "n"}
+        assert metrics[target]["n"] == 1
+    assert (tmp_path / "eval" / "predictions.csv").read_text().startswith("id,")
+    assert (tmp_path / "eval" / "pred_vs_truth.png").is_file()
+    capsys.readouterr()
+
+    scene = Dataset(small_dataset).scene_dir("coral_000005")
+    assert main(["predict", str(scene), "--checkpoint", str(result.weights), "--json"]) == 0
+    answer = json.loads(capsys.readouterr().out)
+    assert set(answer) == {"volume", "volume_std", "surface_area", "surface_area_std", "units", "extractor",
+                           "n_points", "checkpoint"}
+    assert answer["units"] == "normalized" and answer["volume"] > 0 and answer["surface_area_std"] > 0
+
+    assert main(["predict", str(scene), "--checkpoint", str(result.weights), "--json", "--max-dimension", "10cm"]) == 0
+    absolute = json.loads(capsys.readouterr().out)
+    assert absolute["units"] == "cm"
+    assert absolute["volume"] == pytest.approx(answer["volume"] * 1000, rel=1e-6)
+    assert absolute["surface_area"] == pytest.approx(answer["surface_area"] * 100, rel=1e-6)
+
+    assert main(["predict", str(scene), "--checkpoint", str(result.weights), "--extractor", "carve"]) == 2
+    assert "trained on 'depth'" in capsys.readouterr().err
+
+
+def test_training_resumes_from_a_checkpoint(small_dataset, tmp_path):
+    config = preset("tiny")
+    config.max_epochs = 1
+    first = train(small_dataset, tmp_path / "first", config, progress=False)
+    config.max_epochs = 2
+    second = train(small_dataset, tmp_path / "second", config, resume=tmp_path / "first" / "checkpoints" / "last.ckpt",
+                   progress=False)
+    import torch
+
+    assert torch.load(second.best_checkpoint.parent / "last.ckpt", weights_only=False)["epoch"] == 1
+    assert first.weights.is_file()
+
+
+@pytest.mark.slow
+def test_ddp_on_two_cpu_processes(small_dataset, tmp_path):
+    config = preset("tiny")
+    config.devices, config.accelerator, config.strategy, config.max_epochs = 2, "cpu", "ddp_spawn", 1
+    result = train(small_dataset, tmp_path / "ddp", config, progress=False)
+    assert result.weights.is_file()
