@@ -26,7 +26,7 @@ def reference_estimate_gb(n_points: int, k: int, channels: tuple[int, ...], in_c
     """Rough float32 memory of the reference: kept edge tensors (train) or the largest layer."""
     widths = (in_channels, *channels)
     per_layer = [(2 * c_in + (3 if train else 1) * c_out) * n_points * k * 4 for c_in, c_out in zip(widths, widths[1:])]
-    distance = 2 * n_points * n_points * 4
+    distance = 3 * n_points * n_points * 4  # inner products and two temporaries of the (N, N) distances
     return ((sum(per_layer) if train else max(per_layer)) + distance) / 1e9
 
 

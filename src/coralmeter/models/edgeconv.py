@@ -65,11 +65,11 @@ def neighbour_argmax(values: Tensor, idx: Tensor, chunk_size: int | None = None)
     if chunk_size is None:
         chunk_size = max(1, DEFAULT_GATHER_ELEMENTS // (batch * k * channels))
     flat = values.detach().reshape(batch * n_points, channels)
+    offset = (torch.arange(batch, device=idx.device) * n_points).view(-1, 1, 1)
     chunks = []
     with torch.no_grad():
         for start in range(0, idx.shape[1], chunk_size):
             ids = idx[:, start:start + chunk_size]
-            offset = (torch.arange(batch, device=idx.device) * n_points).view(-1, 1, 1)
             gathered = flat.index_select(0, (ids + offset).reshape(-1)).view(*ids.shape, channels)
             chunks.append(ids.gather(2, gathered.argmax(2)))
     return torch.cat(chunks, dim=1)

@@ -52,7 +52,7 @@ def knn(query: Tensor, database: Tensor | None = None, k: int = 30, chunk_size: 
         for start in range(0, query.shape[1], chunk_size):
             q = query[:, start:start + chunk_size]
             # |q|² is constant per row, so it does not change the ranking and is left out.
-            distance = database_sq - 2.0 * q @ database.transpose(1, 2)
+            distance = torch.baddbmm(database_sq, q, database.transpose(1, 2), alpha=-2.0)
             chunks.append(distance.topk(k, dim=-1, largest=False, sorted=True).indices)
         return torch.cat(chunks, dim=1)
 

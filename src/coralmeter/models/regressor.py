@@ -10,6 +10,10 @@ Parametrisation (so one network trains stably on targets spanning orders of magn
   log-space variance into the linear-space one;
 - ``m`` is soft-clamped to ``[-10, 10]`` around the prior and ``s`` to ``[-12, 8]``
   (:func:`soft_clamp`), which keeps ``exp`` finite without stopping gradients near the range.
+
+Optionally (``n_descriptors > 0``) each head also reads global geometric descriptors of the
+whole cloud (:mod:`coralmeter.models.descriptors`), standardised with statistics of the
+training set and passed through a small MLP, concatenated to the pooled feature.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from torch import Tensor, nn
 
 from coralmeter.models import BACKBONES
 from coralmeter.models.base import BackboneConfig, RegressionHead
+from coralmeter.models.descriptors import N_DESCRIPTORS
 
 TARGETS = ("volume", "surface_area")
 """Regressed quantities, in output order."""
@@ -62,7 +67,8 @@ class CoralRegressor(nn.Module):
           ``mu > 0`` the linear-space mean and ``log_var`` the linear-space log variance
     """
 
-    def __init__(self, backbone: str = "dgcnn", config: BackboneConfig | None = None, shared_backbone: bool = False):
+    def __init__(self, backbone: str = "dgcnn", config: BackboneConfig | None = None, shared_backbone: bool = False,
+                 n_descriptors: int = 0, descriptor_dim: int = 64):
         super().__init__()
         if backbone not in BACKBONES:
             raise ValueError(f"unknown backbone {backbone!r}: choose one of {', '.join(BACKBONES)}")
@@ -75,6 +81,16 @@ class CoralRegressor(nn.Module):
         else:
             self.backbones = nn.ModuleDict({target: backbone_class(config) for target in TARGETS})
             feature_dim = self.backbones[TARGETS[0]].out_dim
+        self.n_descriptors = n_descriptors
+        if n_descriptors:
+            self.descriptor_mlps = nn.ModuleDict({
+                target: nn.Sequential(nn.Linear(n_descriptors, descriptor_dim), nn.LeakyReLU(config.negative_slope),
+                                      nn.Linear(descriptor_dim, descriptor_dim), nn.LeakyReLU(config.negative_slope))
+                for target in TARGETS
+            })
+            feature_dim += descriptor_dim
+            self.register_buffer("descriptor_mean", torch.zeros(n_descriptors))
+            self.register_buffer("descriptor_std", torch.ones(n_descriptors))
         self.heads = nn.ModuleDict({
             target: RegressionHead(feature_dim, config.head_hidden, config.dropout, config.negative_slope)
             for target in TARGETS
@@ -97,14 +113,29 @@ class CoralRegressor(nn.Module):
         """The typical target values, as given to :meth:`set_target_prior`."""
         return {target: math.exp(float(value)) for target, value in zip(TARGETS, self.log_prior)}
 
-    def forward(self, x: Tensor) -> dict[str, tuple[Tensor, Tensor]]:
-        """Mean and log variance of each target, in linear space."""
+    def set_descriptor_stats(self, mean: Tensor, std: Tensor) -> None:
+        """Standardise descriptors with these statistics (of the training set)."""
+        self.descriptor_mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
+        self.descriptor_std.copy_(torch.as_tensor(std, dtype=torch.float32).clamp_min(1e-3))
+
+    def forward(self, x: Tensor, descriptors: Tensor | None = None) -> dict[str, tuple[Tensor, Tensor]]:
+        """Mean and log variance of each target, in linear space.
+
+        Shape:
+            - x: (B, N, 3 or 4)
+            - descriptors: (B, n_descriptors), required when the model was built with them
+        """
         if x.dim() == 3 and x.shape[-1] == 4 and self.config.in_channels == 3:
             x = x[..., :3]
+        if self.n_descriptors and (descriptors is None or descriptors.shape[-1] != self.n_descriptors):
+            raise ValueError(f"this regressor needs (B, {self.n_descriptors}) descriptors of each cloud")
         shared = self.backbone(x) if self.shared_backbone else None
         outputs = {}
         for number, target in enumerate(TARGETS):
             feature = shared if shared is not None else self.backbones[target](x)
+            if self.n_descriptors:
+                standard = (descriptors - self.descriptor_mean) / self.descriptor_std
+                feature = torch.cat([feature, self.descriptor_mlps[target](standard)], dim=-1)
             raw = self.heads[target](feature)
             log_mean = soft_clamp(raw[:, 0], *LOG_MEAN_RANGE) + self.log_prior[number]
             log_space_log_var = soft_clamp(raw[:, 1], *LOG_VARIANCE_RANGE)
@@ -117,7 +148,8 @@ def build_regressor(settings: Any, in_channels: int = 4) -> CoralRegressor:
 
     Args:
         settings: an object with ``backbone``, ``k``, ``channels``, ``embedding``, ``hidden``,
-            ``dropout`` and ``shared_backbone`` attributes.
+            ``dropout`` and ``shared_backbone`` attributes, and optionally ``descriptors``
+            (read global cloud descriptors too).
         in_channels: 4 = xyz + confidence, 3 = xyz only.
     """
     if settings.backbone not in BACKBONES:
@@ -128,4 +160,6 @@ def build_regressor(settings: Any, in_channels: int = 4) -> CoralRegressor:
               "head_hidden": tuple(settings.hidden), "dropout": settings.dropout}
     if "channels" in fields:
         values["channels"] = tuple(settings.channels)
-    return CoralRegressor(settings.backbone, config_class(**values), shared_backbone=settings.shared_backbone)
+    n_descriptors = N_DESCRIPTORS if getattr(settings, "descriptors", False) else 0
+    return CoralRegressor(settings.backbone, config_class(**values), shared_backbone=settings.shared_backbone,
+                          n_descriptors=n_descriptors)
