@@ -12,6 +12,7 @@ import torch
 
 from coralmeter.errors import CoralmeterError
 from coralmeter.extract.base import PointCloud
+from coralmeter.models.descriptors import cloud_descriptors
 from coralmeter.train.config import TrainConfig
 from coralmeter.train.data import TARGETS, cloud_to_input, normalise_confidence, select_points, symmetry_transform
 
@@ -117,7 +118,10 @@ def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: 
         symmetry_transform(cloud_to_input(points, confidence, sampling.n_points, rng, sampling.use_confidence), code % 8)
         for code in range(passes)
     ])
-    outputs = model.network(torch.from_numpy(batch))
+    descriptors = None
+    if getattr(model.network, "n_descriptors", 0):
+        descriptors = torch.from_numpy(np.repeat(cloud_descriptors(points)[None], passes, axis=0))
+    outputs = model.network(torch.from_numpy(batch), descriptors)
     values: dict[str, float] = {}
     for target in TARGETS:
         mu, log_var = (t.double().numpy() for t in outputs[target])

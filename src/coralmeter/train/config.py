@@ -28,6 +28,8 @@ class ModelSettings:
     """Dropout in the regression MLP."""
     shared_backbone: bool = False
     """One backbone with two heads instead of two separate networks (the paper's choice)."""
+    descriptors: bool = False
+    """Also feed global geometric descriptors of the whole cloud to the heads (not in the paper)."""
 
 
 @dataclass
@@ -98,7 +100,8 @@ def _cpu() -> TrainConfig:
     # neighbours and channels, batches of 16 with a larger learning rate, a shorter schedule.
     return TrainConfig(
         preset="cpu",
-        model=ModelSettings(k=16, channels=(32, 32, 64, 128, 128), embedding=256, hidden=(256, 64), dropout=0.3),
+        model=ModelSettings(k=16, channels=(32, 32, 64, 128, 128), embedding=256, hidden=(256, 64), dropout=0.3,
+                            descriptors=True),
         sampling=PointSampling(n_points=1024, max_stored_points=40_000),
         batch_size=16, lr=2e-3, weight_decay=1e-4, t_max=40, eta_min=2e-5, max_epochs=40, patience=12,
     )
@@ -107,7 +110,7 @@ def _cpu() -> TrainConfig:
 def _tiny() -> TrainConfig:
     return TrainConfig(
         preset="tiny",
-        model=ModelSettings(k=8, channels=(8, 8, 16), embedding=32, hidden=(16,), dropout=0.0),
+        model=ModelSettings(k=8, channels=(8, 8, 16), embedding=32, hidden=(16,), dropout=0.0, descriptors=True),
         sampling=PointSampling(n_points=128, max_stored_points=2_000),
         batch_size=2, lr=1e-3, t_max=2, eta_min=1e-5, max_epochs=2, patience=2,
     )

@@ -13,6 +13,7 @@ from torch.utils.data import Dataset as TorchDataset
 from coralmeter.errors import CoralmeterError
 from coralmeter.extract.base import PointCloud
 from coralmeter.io.dataset import CoralRecord, Dataset
+from coralmeter.models.descriptors import cloud_descriptors
 
 log = logging.getLogger(__name__)
 
@@ -87,11 +88,12 @@ class CoralPointDataset(TorchDataset):
     """Corals of one split with their clouds held in memory.
 
     Each item is a fresh random subset of the coral's points (and, when ``augment``, a random
-    bbox-preserving symmetry), with the normalised ground truth.
+    bbox-preserving symmetry), with the normalised ground truth and, when ``descriptors``,
+    the global descriptors of the coral's whole cloud.
     """
 
     def __init__(self, root: str | Path, split: str, extractor: str, sampling: PointSampling,
-                 augment: bool = False, seed: int = 0, ids: list[str] | None = None):
+                 augment: bool = False, seed: int = 0, ids: list[str] | None = None, descriptors: bool = False):
         self.dataset = Dataset(root).require()
         records = self.dataset.records(split)
         if ids is not None:
@@ -101,6 +103,7 @@ class CoralPointDataset(TorchDataset):
         self.records: list[CoralRecord] = []
         self.points: list[np.ndarray] = []
         self.confidence: list[np.ndarray] = []
+        self.descriptors: list[np.ndarray] = []
         missing = 0
         rng = np.random.default_rng(seed)
         for record in records:
@@ -109,6 +112,8 @@ class CoralPointDataset(TorchDataset):
                 missing += 1
                 continue
             points, confidence = select_points(PointCloud.load(path), sampling.selection)
+            if descriptors:
+                self.descriptors.append(cloud_descriptors(points))
             if len(points) > sampling.max_stored_points:
                 keep = rng.choice(len(points), sampling.max_stored_points, replace=False)
                 points, confidence = points[keep], confidence[keep]
@@ -132,12 +137,22 @@ class CoralPointDataset(TorchDataset):
         if self.augment:
             features = symmetry_transform(features, int(rng.integers(8)))
         record = self.records[index]
-        return {
+        item = {
             "points": torch.from_numpy(features),
             "volume": torch.tensor(record.volume, dtype=torch.float32),
             "surface_area": torch.tensor(record.surface_area, dtype=torch.float32),
             "id": record.id,
         }
+        if self.descriptors:
+            item["descriptors"] = torch.from_numpy(self.descriptors[index])
+        return item
+
+    def descriptor_stats(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Mean and standard deviation of the descriptors over this split."""
+        if not self.descriptors:
+            return None
+        stacked = np.stack(self.descriptors)
+        return stacked.mean(axis=0), stacked.std(axis=0)
 
     def target_medians(self) -> dict[str, float]:
         """Median of each target: the model's log-space prior."""

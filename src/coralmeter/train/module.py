@@ -23,23 +23,26 @@ def build_regressor(settings: ModelSettings, in_channels: int = 4) -> torch.nn.M
 class CoralModule(L.LightningModule):
     """Trains a volume regressor and an area regressor together."""
 
-    def __init__(self, config: dict[str, Any], target_prior: dict[str, float]):
+    def __init__(self, config: dict[str, Any], target_prior: dict[str, float],
+                 descriptor_stats: list[list[float]] | None = None):
         super().__init__()
         self.save_hyperparameters()
         self.config = TrainConfig.from_dict(config)
         self.model = build_regressor(self.config.model)
         self.model.set_target_prior(**target_prior)
+        if descriptor_stats is not None:
+            self.model.set_descriptor_stats(torch.tensor(descriptor_stats[0]), torch.tensor(descriptor_stats[1]))
         self.losses = torch.nn.ModuleDict({
             "volume": HybridLoss(self.config.volume_loss),
             "surface_area": HybridLoss(self.config.area_loss),
         })
         self._val_outputs: list[dict[str, torch.Tensor]] = []
 
-    def forward(self, points: torch.Tensor) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
-        return self.model(points)
+    def forward(self, points: torch.Tensor, descriptors: torch.Tensor | None = None) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+        return self.model(points, descriptors)
 
     def _step(self, batch: dict[str, Any], stage: str) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        outputs = self.model(batch["points"])
+        outputs = self.model(batch["points"], batch.get("descriptors"))
         total = torch.zeros((), device=batch["points"].device)
         for target in TARGETS:
             mu, log_var = outputs[target]

@@ -42,11 +42,14 @@ class TrainResult:
 
 
 def collate(items: list[dict[str, Any]]) -> dict[str, Any]:
-    return {
+    batch = {
         "points": torch.stack([i["points"] for i in items]),
         **{t: torch.stack([i[t] for i in items]) for t in TARGETS},
         "id": [i["id"] for i in items],
     }
+    if "descriptors" in items[0]:
+        batch["descriptors"] = torch.stack([i["descriptors"] for i in items])
+    return batch
 
 
 def train(dataset_root: str | Path, out: str | Path, config: TrainConfig, resume: str | Path | None = None,
@@ -68,15 +71,19 @@ def train(dataset_root: str | Path, out: str | Path, config: TrainConfig, resume
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "config.json", {"dataset": str(dataset_root), **config.to_dict()})
     seed_everything(config.seed)
+    descriptors = config.model.descriptors
     train_set = CoralPointDataset(dataset_root, "train", config.extractor, config.sampling, augment=config.augment,
-                                  seed=config.seed, ids=train_ids)
-    val_set = CoralPointDataset(dataset_root, "val", config.extractor, config.sampling, seed=config.seed + 1)
+                                  seed=config.seed, ids=train_ids, descriptors=descriptors)
+    val_set = CoralPointDataset(dataset_root, "val", config.extractor, config.sampling, seed=config.seed + 1,
+                                descriptors=descriptors)
     if len(train_set) == 0 or len(val_set) == 0:
         raise CoralmeterError(
             f"{dataset_root}: {len(train_set)} train and {len(val_set)} val corals have {config.extractor} points: "
             f"run 'coralmeter extract --dataset {dataset_root} --extractor {config.extractor}' first"
         )
-    module = CoralModule(config.to_dict(), train_set.target_medians())
+    stats = train_set.descriptor_stats()
+    module = CoralModule(config.to_dict(), train_set.target_medians(),
+                         None if stats is None else [stats[0].tolist(), stats[1].tolist()])
     train_loader = DataLoader(train_set, batch_size=config.batch_size, shuffle=True, collate_fn=collate,
                               num_workers=config.num_workers, drop_last=len(train_set) > config.batch_size)
     val_loader = DataLoader(val_set, batch_size=config.batch_size, collate_fn=collate, num_workers=config.num_workers)
@@ -113,7 +120,8 @@ def train(dataset_root: str | Path, out: str | Path, config: TrainConfig, resume
 
 def _loaded_from(checkpoint: Path, config: TrainConfig) -> LoadedModel:
     data = torch.load(checkpoint, map_location="cpu", weights_only=False)
-    module = CoralModule(data["hyper_parameters"]["config"], data["hyper_parameters"]["target_prior"])
+    hyper = data["hyper_parameters"]
+    module = CoralModule(hyper["config"], hyper["target_prior"], hyper.get("descriptor_stats"))
     module.load_state_dict(data["state_dict"])
     module.model.eval()
     return LoadedModel(network=module.model, config=config, source=str(checkpoint))
