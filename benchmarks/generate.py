@@ -4,7 +4,9 @@ Each setting generates ``--count`` procedural corals (morphologies in turn) and 
 into a 30-view ring scene, ``--workers`` processes in parallel. Corals per hour is measured on
 the wall clock of the whole setting; the stage columns are mean seconds per coral inside one
 worker (generate = building the mesh; raycast = masks and depth; rgb = plotter and colour
-images; write = encoding and writing all files).
+images; write = encoding and writing all files). "render/h" is the render-only rate the stage
+times imply for the same number of workers: workers * 3600 / (raycast + rgb + write). The
+machine's load average is printed too: other jobs on the same cores slow every column.
 
     nice python benchmarks/generate.py --count 6 --workers 2
 """
@@ -67,13 +69,15 @@ def main() -> None:
             means = {stage: float(np.mean([result[stage] for result in results])) for stage in STAGES}
             rows.append((name, args.count / wall * 3600.0, wall / args.count, means))
     print(f"{args.count} corals per setting, {args.workers} workers, {args.views} views, "
-          f"generator resolution {args.resolution}, {os.cpu_count()} CPUs")
-    header = "| setting | corals/h | wall s/coral | " + " | ".join(f"{stage} s" for stage in STAGES) + " |"
+          f"generator resolution {args.resolution}, {os.cpu_count()} CPUs, "
+          f"load average {os.getloadavg()[0]:.1f} at the end")
+    header = "| setting | corals/h | render/h | wall s/coral | " + " | ".join(f"{stage} s" for stage in STAGES) + " |"
     print(header)
-    print("|" + "---|" * (3 + len(STAGES)))
+    print("|" + "---|" * (4 + len(STAGES)))
     for name, per_hour, per_coral, means in rows:
         stages = " | ".join(f"{means[stage]:.2f}" for stage in STAGES)
-        print(f"| {name} | {per_hour:.0f} | {per_coral:.2f} | {stages} |")
+        render_per_hour = args.workers * 3600.0 / (means["raycast"] + means["rgb"] + means["write"])
+        print(f"| {name} | {per_hour:.0f} | {render_per_hour:.0f} | {per_coral:.2f} | {stages} |")
 
 
 if __name__ == "__main__":
