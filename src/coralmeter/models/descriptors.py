@@ -50,7 +50,8 @@ def cloud_descriptors(points: np.ndarray, max_points: int = 200_000, seed: int =
     for grid in GRIDS:
         h = 1.0 / grid
         values.append(np.log(_occupancy(points, grid).sum() * h * h + _EPS))
-    structure = ndimage.generate_binary_structure(3, 1)
+    # 26-connected closing: a sampled surface is only closed across voxel diagonals
+    structure = ndimage.generate_binary_structure(3, 3)
     for grid in FILL_GRIDS:
         closed = ndimage.binary_closing(_occupancy(points, grid), structure=structure, iterations=2)
         filled = ndimage.binary_fill_holes(closed)
