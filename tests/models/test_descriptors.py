@@ -20,7 +20,7 @@ def test_descriptors_estimate_area_and_volume_of_a_sphere():
     assert values.shape == (N_DESCRIPTORS,)
     area_at_64 = values[2] / 1.32  # box counting over-counts a smooth surface by about a third
     assert area_at_64 == pytest.approx(sphere.area, rel=0.1)
-    assert values[5] == pytest.approx(sphere.volume, rel=0.15)  # filled volume at 64³
+    assert values[5] == pytest.approx(sphere.volume, rel=0.15)  # filled volume at 32³
     assert values[6] == pytest.approx(sphere.volume, rel=0.01)  # convex hull volume
     assert values[-3:] == pytest.approx([1, 1, 1], abs=0.01)
 

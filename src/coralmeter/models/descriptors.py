@@ -8,7 +8,8 @@ computed once from *all* of a cloud's points and carry that information as a few
 * occupied-voxel counts at several grid sizes: ``count × h²`` is a box-counting estimate of
   the surface area at scale ``h``, and how it grows with ``1/h`` tells how rough the surface is;
 * filled volume: the occupied voxels, closed morphologically (to bridge sampling gaps) and
-  with their interior filled, at two grid sizes: a volume estimate from the visible surface;
+  with their interior filled, at two coarse grid sizes (coarse, so that a sampled surface
+  has no gaps to leak through): a volume estimate from the visible surface;
 * the convex hull's volume and area (upper bounds of both targets);
 * the three extents of the normalised cloud (the largest is 1).
 
@@ -22,7 +23,7 @@ from scipy import ndimage
 from scipy.spatial import ConvexHull, QhullError
 
 GRIDS = (16, 32, 64, 128)
-FILL_GRIDS = (32, 64)
+FILL_GRIDS = (16, 32)
 N_DESCRIPTORS = len(GRIDS) + len(FILL_GRIDS) + 2 + 3
 _EPS = 1e-6
 _PAD = 4
