@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import trimesh
@@ -14,10 +16,13 @@ from coralmeter import __version__
 from coralmeter.errors import CoralmeterError
 from coralmeter.io.atomic import atomic_dir
 from coralmeter.io.dataset import Dataset
-from coralmeter.io.scene import save_npy, save_png, write_transforms
+from coralmeter.io.scene import Camera, save_npy, save_png, write_transforms
 from coralmeter.parallel import run_tasks
 from coralmeter.render.base import RenderConfig
 from coralmeter.render.cameras import bounding_sphere, make_cameras
+
+if TYPE_CHECKING:
+    from coralmeter.render.rasterise import VtkRenderer
 
 log = logging.getLogger(__name__)
 
@@ -92,29 +97,28 @@ def render_scene(mesh: trimesh.Trimesh | str | Path, scene_dir: str | Path, conf
     centre, radius = bounding_sphere(mesh.vertices)
     cameras = make_cameras(config, centre, radius, np.random.default_rng(camera_seed))
     timings = RenderTimings()
-    rasteriser = None
-    if not config.no_rgb or config.depth_backend == "vtk":
-        from coralmeter.render.rasterise import VtkRenderer
+    with contextlib.ExitStack() as stack:
+        rasteriser = None
+        if not config.no_rgb or config.depth_backend == "vtk":
+            from coralmeter.render.rasterise import VtkRenderer
 
-        start = time.perf_counter()
-        rasteriser = VtkRenderer(mesh, config, np.random.default_rng(light_seed), centre, radius)
-        timings.rgb += time.perf_counter() - start
-    try:
+            start = time.perf_counter()
+            rasteriser = stack.enter_context(
+                VtkRenderer(mesh, config, np.random.default_rng(light_seed), centre, radius))
+            timings.rgb += time.perf_counter() - start
         with atomic_dir(scene_dir) as folder:
             frames = _render_views(mesh, cameras, config, rasteriser, folder, timings)
             start = time.perf_counter()
             extra = {RENDER_KEY: {**config.to_dict(), "coral_seed": int(seed), "version": __version__}}
             write_transforms(folder, frames, cameras, extra=extra)
             timings.write += time.perf_counter() - start
-    finally:
-        if rasteriser is not None:
-            rasteriser.close()
     log.info("rendered %d views into %s (raycast %.2fs, rgb %.2fs, write %.2fs)", len(cameras), scene_dir,
              timings.raycast, timings.rgb, timings.write)
     return timings
 
 
-def _render_views(mesh, cameras, config, rasteriser, folder: Path, timings: RenderTimings) -> list[dict[str, str]]:
+def _render_views(mesh: trimesh.Trimesh, cameras: list[Camera], config: RenderConfig,
+                  rasteriser: VtkRenderer | None, folder: Path, timings: RenderTimings) -> list[dict[str, str]]:
     """Masks and depth of every view, then colour images; returns the frames' file paths."""
     frames = []
     masks = []
@@ -124,12 +128,15 @@ def _render_views(mesh, cameras, config, rasteriser, folder: Path, timings: Rend
         start = time.perf_counter()
         caster = RaycastRenderer(mesh)
         timings.raycast += time.perf_counter() - start
-        views = (caster.render_view(camera) for camera in cameras)
+        depth_and_mask = caster.render_view
     else:
-        views = ((depth, depth > 0) for depth in map(rasteriser.depth, cameras))
-    for index in range(len(cameras)):
+        def depth_and_mask(camera: Camera) -> tuple[np.ndarray, np.ndarray]:
+            depth = rasteriser.depth(camera)
+            return depth, depth > 0
+
+    for index, camera in enumerate(cameras):
         start = time.perf_counter()
-        depth, mask = next(views)
+        depth, mask = depth_and_mask(camera)
         timings.raycast += time.perf_counter() - start
         start = time.perf_counter()
         name = f"{index:03d}"

@@ -7,7 +7,6 @@ world, so the lighting is consistent between views, as in the paper.
 
 from __future__ import annotations
 
-import logging
 from types import TracebackType
 
 import numpy as np
@@ -16,7 +15,6 @@ import trimesh
 from coralmeter.io.scene import Camera
 from coralmeter.render.base import RenderConfig
 
-log = logging.getLogger(__name__)
 
 
 def light_directions(config: RenderConfig, rng: np.random.Generator) -> np.ndarray:

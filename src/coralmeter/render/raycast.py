@@ -9,8 +9,6 @@ projected bounding rectangle of the mesh's convex hull are cast.
 
 from __future__ import annotations
 
-from typing import Iterator
-
 import numpy as np
 import trimesh
 from embreex import rtcore_scene
@@ -107,8 +105,3 @@ class RaycastRenderer:
             distance = distance.reshape(row_stop - row_start, column_stop - column_start)
             depth[row_start:row_stop, column_start:column_stop] = np.where(distance < _MISS_DISTANCE, distance, 0.0)
         return depth, depth > 0
-
-    def render(self, cameras: list[Camera]) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-        """Yield `render_view` of each camera, in order."""
-        for camera in cameras:
-            yield self.render_view(camera)
