@@ -16,7 +16,6 @@ from coralmeter.io.scene import Camera
 from coralmeter.render.base import RenderConfig
 
 
-
 def light_directions(config: RenderConfig, rng: np.random.Generator) -> np.ndarray:
     """Unit vectors towards the scene lights: evenly spread azimuths, random elevations.
 
