@@ -4,8 +4,8 @@ A coral is built as a signed field (negative inside) sampled on a grid that just
 it: primitives are added block by block (each touches only the voxels near it, which keeps a
 coral to a second or two), surface detail is added as a displacement in a narrow band around
 the zero level, and the zero level is meshed with marching cubes. The grid is padded with
-outside values, so the surface is closed: the marching-cubes mesh is a closed 2-manifold, which manifold3d checks,
-splits into shells (keeping the largest solid) and simplifies without changing its topology.
+outside values, so the surface is closed: the marching-cubes mesh is a closed 2-manifold; its largest shell is kept,
+and manifold3d checks it and simplifies it without changing its topology.
 """
 
 from __future__ import annotations
@@ -16,7 +16,8 @@ from typing import Callable
 import manifold3d
 import numpy as np
 import trimesh
-from scipy import ndimage
+from scipy import ndimage, sparse
+from scipy.sparse import csgraph
 from skimage.measure import marching_cubes
 
 MAX_FACES = 150_000
@@ -160,19 +161,40 @@ class Field:
         values = np.where(self.values == 0, np.float32(1e-4 * spacing), self.values)
         values[[0, -1], :, :] = values[:, [0, -1], :] = values[:, :, [0, -1]] = spacing
         vertices, faces, _, _ = marching_cubes(values, 0.0, spacing=(spacing,) * 3)
-        solid = manifold3d.Manifold(manifold3d.Mesh64(vert_properties=vertices + self.grid.origin, tri_verts=faces.astype(np.uint32)))
+        vertices, faces = largest_shell(vertices + self.grid.origin, faces)
+        solid = manifold3d.Manifold(manifold3d.Mesh64(vert_properties=vertices, tri_verts=faces.astype(np.uint32)))
         if solid.status() != manifold3d.Error.NoError:
             raise RuntimeError(f"marching cubes produced a non-manifold mesh ({solid.status()})")
-        # Stray specks and internal voids are separate shells (voids with negative volume):
-        # keeping the largest shell leaves one solid with its voids filled.
-        solid = max(solid.decompose(), key=lambda part: part.volume())
         tolerance = 0.05 * spacing
         simplified = solid.simplify(tolerance)
         while simplified.num_tri() > max_faces:
             tolerance *= 2.0
             simplified = solid.simplify(tolerance)
         out = simplified.to_mesh64()
-        return trimesh.Trimesh(np.asarray(out.vert_properties)[:, :3], np.asarray(out.tri_verts, dtype=np.int64), process=False)
+        # manifold3d splits vertices where two shells touched at a point; only now are those
+        # specks separate shells, so pick the largest again.
+        vertices, faces = largest_shell(np.asarray(out.vert_properties)[:, :3], np.asarray(out.tri_verts, dtype=np.int64))
+        return trimesh.Trimesh(vertices, faces, process=False)
+
+
+def largest_shell(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The connected shell of a closed mesh that encloses the largest volume, reindexed.
+
+    Stray specks and internal voids are separate shells (voids enclose a negative volume), so
+    keeping this one leaves a single solid with its voids filled. Done here with a sparse
+    graph, because manifold3d's ``decompose`` is slow when noise leaves hundreds of specks.
+    """
+    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]]])
+    graph = sparse.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(len(vertices),) * 2)
+    count, label = csgraph.connected_components(graph, directed=False)
+    if count == 1:
+        return vertices, faces
+    a, b, c = (vertices[faces[:, k]] for k in range(3))
+    shell = label[faces[:, 0]]
+    volume = np.bincount(shell, weights=np.einsum("ij,ij->i", a, np.cross(b, c)), minlength=count)
+    keep = faces[shell == volume.argmax()]
+    used, inverse = np.unique(keep, return_inverse=True)
+    return vertices[used], inverse.reshape(keep.shape)
 
 
 def smooth_min(a: np.ndarray, b: np.ndarray, blend: float) -> np.ndarray:
