@@ -96,14 +96,16 @@ def _paper() -> TrainConfig:
 
 
 def _cpu() -> TrainConfig:
-    # Shrunk so that about 1 000 corals train in under an hour on 2 CPU cores: fewer points,
-    # neighbours and channels, batches of 16 with a larger learning rate, a shorter schedule.
+    # Shrunk so that about 1 000 corals train in under an hour on 2 CPU cores: 512 points,
+    # 16 neighbours, half the channels, batches of 16 with a larger learning rate, a short
+    # cosine schedule, and the global descriptors to make up for the sparse point sample.
     return TrainConfig(
         preset="cpu",
-        model=ModelSettings(k=16, channels=(32, 32, 64, 128, 128), embedding=256, hidden=(256, 64), dropout=0.3,
+        model=ModelSettings(k=16, channels=(32, 32, 64, 64, 128), embedding=256, hidden=(256, 64), dropout=0.3,
                             descriptors=True),
-        sampling=PointSampling(n_points=1024, max_stored_points=40_000),
-        batch_size=16, lr=2e-3, weight_decay=1e-4, t_max=40, eta_min=2e-5, max_epochs=40, patience=12,
+        sampling=PointSampling(n_points=512, max_stored_points=40_000),
+        batch_size=16, lr=2e-3, weight_decay=1e-4, t_max=16, eta_min=2e-5, max_epochs=16, patience=6,
+        max_time_minutes=55.0,
     )
 
 

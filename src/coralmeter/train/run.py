@@ -65,6 +65,9 @@ def train(dataset_root: str | Path, out: str | Path, config: TrainConfig, resume
         train_ids: restrict training to these coral ids (learning curves, filtered splits).
     """
     started = time.time()
+    # Lightning's start-up banners (accelerator, tips) are noise beside the progress bar.
+    for name in ("lightning.pytorch", "lightning.fabric"):
+        logging.getLogger(name).setLevel(logging.WARNING)
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise CoralmeterError(f"--out {out} is a file: give a folder for the run")
