@@ -9,6 +9,11 @@ coverage = share of surface samples within 1 % of the bbox of a cloud point; and
 coral. For carve also the hull's volume and area relative to the mesh's.
 
     nice python benchmarks/extract.py --count 50 --out /tmp/extract_bench
+
+or, on corals of an existing dataset rendered that way (its meshes and scenes are used as
+they are; nothing is written into it):
+
+    python benchmarks/extract.py --count 50 --dataset data/train1250 --out /tmp/extract_bench
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ from scipy.spatial import cKDTree
 from coralmeter.extract import extract_scene
 from coralmeter.generate import generate_coral
 from coralmeter.generate.procedural import MORPHOLOGIES
+from coralmeter.io.dataset import Dataset
 from coralmeter.render.base import RenderConfig
 from coralmeter.render import render_scene
 
@@ -69,11 +75,18 @@ def main() -> None:
     parser.add_argument("--count", type=int, default=50)
     parser.add_argument("--out", type=Path, default=Path("/tmp/extract_bench"))
     parser.add_argument("--resolution", type=int, default=96, help="generator grid cells along the longest side")
+    parser.add_argument("--dataset", type=Path, help="use the test corals of this dataset instead of generating")
     args = parser.parse_args()
     rng = np.random.default_rng(0)
     rows = []
-    for index in range(args.count):
-        mesh, scene_dir = prepare(index, args.out, args.resolution)
+    args.out.mkdir(parents=True, exist_ok=True)
+    if args.dataset:
+        dataset = Dataset(args.dataset)
+        chosen = [r.id for r in dataset.records("test")][: args.count]
+        corals = [(trimesh.load(dataset.mesh_path(i), force="mesh"), dataset.scene_dir(i)) for i in chosen]
+    else:
+        corals = [prepare(index, args.out, args.resolution) for index in range(args.count)]
+    for index, (mesh, scene_dir) in enumerate(corals):
         for name, (extractor, options) in RUNS.items():
             started = time.perf_counter()
             cloud = extract_scene(scene_dir, extractor, **options)
@@ -86,7 +99,7 @@ def main() -> None:
             print(json.dumps(row), flush=True)
     (args.out / "results.json").write_text(json.dumps(rows, indent=1))
     keys = ["chamfer_pct", "accuracy_pct", "coverage_pct", "scale_error_pct", "seconds"]
-    print(f"\n{args.count} corals, 30 ring views, 512x384 — mean (median)")
+    print(f"\n{len(corals)} corals, 30 ring views, 512x384 — mean (median)")
     print("| run | " + " | ".join(keys) + " | hull V/true | hull A/true |")
     print("|---" * (len(keys) + 3) + "|")
     for name in RUNS:
