@@ -71,7 +71,7 @@ def render(dataset: Path, layout: Literal["ring", "section80", "sphere"] = "ring
     if views:
         options["views"] = views
     done = render_dataset(dataset, RenderConfig(**options), workers=workers, launcher=launcher)
-    print(f"rendered {len(done) if done is not None else 0} corals in {dataset}")
+    print(f"rendered {len(done)} corals in {dataset}")
 
 
 def extract(dataset: Path, extractor: str = "depth", workers: int = 1, launcher: Launcher = "local",
@@ -90,8 +90,8 @@ def extract(dataset: Path, extractor: str = "depth", workers: int = 1, launcher:
     from coralmeter.extract import extract_dataset
 
     options = _extractor_options(extractor, noise, selection, weights)
-    done = extract_dataset(dataset, extractor, workers=workers, launcher=launcher, options=options)
-    print(f"extracted {len(done) if done is not None else 0} point clouds with {extractor}")
+    counts = extract_dataset(dataset, extractor, workers=workers, launcher=launcher, options=options)
+    print(f"extracted {counts['written']} point clouds with {extractor} ({counts['skipped']} already there)")
 
 
 def _extractor_options(extractor: str, noise: bool, selection: str, weights: Optional[Path]) -> dict:
