@@ -221,13 +221,13 @@ def predict(scene: Positional[Path], checkpoint: Optional[Path] = None, extracto
     print(json.dumps(result.to_dict()) if json_output else format_table(result))
 
 
-def demo(out: Path = Path("demo_out"), count: int = 4, seed: int = 900_000, width: int = 512, height: int = 384,
+def demo(out: Path = Path("demo_out"), count: int = 7, seed: int = 900_000, width: int = 512, height: int = 384,
          views: int = 30, workers: int = 2) -> None:
     """The main job end to end: fresh corals → render → extract → predict, with a table and a figure.
 
     Args:
         out: working folder (a dataset folder plus the figure and table).
-        count: corals to make.
+        count: corals to make (seven: one of each growth form).
         seed: dataset seed (far from any used for training).
         width: image width, pixels.
         height: image height, pixels.

@@ -6,11 +6,12 @@ import time
 from pathlib import Path
 
 import numpy as np
+from PIL import Image
 
 from coralmeter.io.dataset import Dataset
 
 
-def run_demo(out: str | Path, count: int = 4, seed: int = 900_000, width: int = 512, height: int = 384,
+def run_demo(out: str | Path, count: int = 7, seed: int = 900_000, width: int = 512, height: int = 384,
              views: int = 30, workers: int = 2, checkpoint: str | Path | None = None,
              colony_size: str = "12.5cm") -> str:
     """Run the main job on ``count`` new corals and return a printable report.
@@ -38,7 +39,8 @@ def run_demo(out: str | Path, count: int = 4, seed: int = 900_000, width: int = 
     for record in records:
         frames = sorted((dataset.scene_dir(record.id) / "images").glob("*.png"))
         for frame in frames[:: max(1, len(frames) // 4)][:4]:
-            sheet_images.append(frame)
+            with Image.open(frame) as image:
+                sheet_images.append(image.convert("RGB").resize((image.width // 2, image.height // 2)))
             sheet_labels.append(f"{record.id} {record.morphology}")
     contact_sheet(sheet_images, sheet_labels, out / "views.png", columns=4)
 
