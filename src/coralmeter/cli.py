@@ -49,6 +49,22 @@ def generate(out: Path, count: int = 10, seed: int = 0, generator: str = "proced
     print(f"{len(records)} corals in {out}")
 
 
+def import_mesh(files: Positional[list[Path]], dataset: Path, cap_base: bool = False,
+                split: Literal["train", "val", "test"] = "test") -> None:
+    """Add user meshes (scans, other generators) to a dataset, normalised, with ground truth.
+
+    Args:
+        files: mesh files (PLY, OBJ, STL, OFF).
+        dataset: the dataset folder (created if missing).
+        cap_base: close open holes (a scan's base on the substrate) with a fan to each hole's centroid.
+        split: split of the imported corals.
+    """
+    from coralmeter.generate.importer import import_meshes
+
+    for record in import_meshes(files, dataset, cap_base=cap_base, split=split):
+        print(f"{record.id}: volume {record.volume:.5g}, surface area {record.surface_area:.5g} (bbox max side = 1)")
+
+
 def render(dataset: Path, layout: Literal["ring", "section80", "sphere"] = "ring", views: Optional[int] = None,
            width: int = 1024, height: int = 768, no_rgb: bool = False, workers: int = 1,
            launcher: Launcher = "local") -> None:
@@ -241,6 +257,7 @@ def demo(out: Path = Path("demo_out"), count: int = 7, seed: int = 900_000, widt
 
 COMMANDS = {
     "generate": generate,
+    "import-mesh": import_mesh,
     "render": render,
     "extract": extract,
     "train": train,

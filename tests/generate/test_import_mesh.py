@@ -1,0 +1,62 @@
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from coralmeter.cli import main
+from coralmeter.errors import CoralmeterError
+from coralmeter.generate.geometry import scanline_estimates
+from coralmeter.generate.importer import prepare_mesh
+from coralmeter.io.dataset import Dataset
+
+SCANS = Path(__file__).resolve().parents[3] / "shared" / "data" / "real_scans"
+
+
+def _open_box(tmp_path):
+    box = trimesh.creation.box((2.0, 1.0, 1.0))
+    bottom = np.where(box.triangles_center[:, 2] < -0.49)[0]
+    box.update_faces(np.setdiff1d(np.arange(len(box.faces)), bottom))
+    path = tmp_path / "open_box.ply"
+    box.export(path)
+    return path
+
+
+def test_capping_an_open_box_restores_its_volume(tmp_path):
+    mesh, info = prepare_mesh(_open_box(tmp_path), cap_base=True)
+    assert mesh.is_volume and info["holes_capped"] == 1
+    assert mesh.volume == pytest.approx(0.5 * 0.5 * 1.0)  # 2 x 1 x 1 scaled by 1/2
+    assert mesh.extents.max() == pytest.approx(1.0)
+    assert info["scale"] == pytest.approx(2.0)
+
+
+def test_an_open_mesh_needs_cap_base(tmp_path):
+    with pytest.raises(CoralmeterError, match="--cap-base"):
+        prepare_mesh(_open_box(tmp_path))
+
+
+def test_missing_file_is_a_user_error(tmp_path):
+    with pytest.raises(CoralmeterError, match="does not exist"):
+        prepare_mesh(tmp_path / "none.ply")
+
+
+@pytest.mark.skipif(not SCANS.is_dir(), reason="shared real scans not present")
+@pytest.mark.parametrize("name", ["habtools_mcap_open.ply", "habtools_mcap2_open.ply"])
+def test_real_scans_become_closed_volumes(name):
+    mesh, info = prepare_mesh(SCANS / name, cap_base=True)
+    assert mesh.is_volume and info["holes_capped"] >= 1
+    volume, area = scanline_estimates(mesh, directions=24, lines=200)
+    assert volume == pytest.approx(mesh.volume, rel=0.02)
+    assert info["surface_area_open"] == pytest.approx({"habtools_mcap_open.ply": 0.2698,
+                                                       "habtools_mcap2_open.ply": 0.2835}[name], rel=1e-3)
+
+
+def test_import_adds_rows_and_is_idempotent(tmp_path, capsys):
+    path = _open_box(tmp_path)
+    root = tmp_path / "dataset"
+    assert main(["import-mesh", str(path), "--dataset", str(root), "--cap-base"]) == 0
+    assert main(["import-mesh", str(path), "--dataset", str(root), "--cap-base"]) == 0
+    records = Dataset(root).records()
+    assert len(records) == 1 and records[0].split == "test" and records[0].source == "import:open_box.ply"
+    assert records[0].volume == pytest.approx(0.25, rel=1e-6)
+    assert Dataset(root).mesh_path(records[0].id).is_file()
