@@ -104,8 +104,8 @@ def _cpu() -> TrainConfig:
         model=ModelSettings(k=16, channels=(32, 32, 64, 64, 128), embedding=256, hidden=(256, 64), dropout=0.3,
                             descriptors=True),
         sampling=PointSampling(n_points=512, max_stored_points=40_000),
-        batch_size=16, lr=2e-3, weight_decay=1e-4, t_max=16, eta_min=2e-5, max_epochs=16, patience=6,
-        max_time_minutes=55.0,
+        batch_size=16, lr=2e-3, weight_decay=1e-4, t_max=14, eta_min=2e-5, max_epochs=14, patience=6,
+        max_time_minutes=45.0,
     )
 
 
