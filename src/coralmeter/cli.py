@@ -66,8 +66,9 @@ def import_mesh(files: Positional[list[Path]], dataset: Path, cap_base: bool = F
 
 
 def render(dataset: Path, layout: Literal["ring", "section80", "sphere"] = "ring", views: Optional[int] = None,
-           width: int = 1024, height: int = 768, no_rgb: bool = False, workers: int = 1,
-           launcher: Launcher = "local") -> None:
+           width: int = 1024, height: int = 768, no_rgb: bool = False,
+           depth_backend: Literal["raycast", "vtk"] = "raycast", anti_aliasing: bool = True, seed: int = 0,
+           workers: int = 1, launcher: Launcher = "local") -> None:
     """Render every coral of a dataset that has no scene yet (the paper's camera and lights).
 
     Args:
@@ -78,12 +79,16 @@ def render(dataset: Path, layout: Literal["ring", "section80", "sphere"] = "ring
         width: image width, pixels.
         height: image height, pixels.
         no_rgb: write only masks, depth and cameras (fast; enough for the depth extractor).
+        depth_backend: masks and depth by exact ray casting (fast) or from VTK's z-buffer.
+        anti_aliasing: supersample the colour images (about 3x the colour cost).
+        seed: render seed, combined with each coral's own seed (cameras, lights).
         workers: local worker processes.
         launcher: local process pool, slurm (submitit) or submitit-local.
     """
     from coralmeter.render import RenderConfig, render_dataset
 
-    options = dict(layout=layout, width=width, height=height, no_rgb=no_rgb)
+    options = dict(layout=layout, width=width, height=height, no_rgb=no_rgb, depth_backend=depth_backend,
+                   anti_aliasing=anti_aliasing, seed=seed)
     if views:
         options["views"] = views
     done = render_dataset(dataset, RenderConfig(**options), workers=workers, launcher=launcher)
