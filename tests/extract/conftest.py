@@ -10,6 +10,7 @@ import trimesh
 from trimesh.ray.ray_pyembree import RayMeshIntersector
 
 from coralmeter.io.scene import Camera, save_npy, save_png, write_transforms
+from shapes import lobed_blob
 
 
 LIGHT = np.array([0.3, 0.2, 0.93]) / np.linalg.norm([0.3, 0.2, 0.93])
@@ -26,15 +27,7 @@ def normalise(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
 
 def bumpy_blob(seed: int = 0) -> trimesh.Trimesh:
     """A star-shaped blob with lobes and dents (non-convex), watertight."""
-    sphere = trimesh.creation.icosphere(subdivisions=4)
-    rng = np.random.default_rng(seed)
-    directions = sphere.vertices
-    radius = np.ones(len(directions))
-    for _ in range(6):
-        axis = rng.normal(size=3)
-        axis /= np.linalg.norm(axis)
-        radius += rng.uniform(-0.25, 0.45) * np.exp(-8.0 * (1.0 - directions @ axis))
-    return normalise(trimesh.Trimesh(directions * radius[:, None] * np.array([1.0, 0.8, 0.7]), sphere.faces))
+    return lobed_blob(seed)
 
 
 def look_at(position: np.ndarray, target: np.ndarray) -> np.ndarray:

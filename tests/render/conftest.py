@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 import trimesh
 
+from shapes import lobed_blob
+
 
 def normalise(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
     """The dataset convention: bbox max side = 1, bbox centred at the origin."""
@@ -17,15 +19,8 @@ def normalise(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
 
 def noisy_sphere(seed: int = 0, subdivisions: int = 4) -> trimesh.Trimesh:
     """A watertight, non-convex blob: a sphere with smooth random lobes and dents."""
-    sphere = trimesh.creation.icosphere(subdivisions=subdivisions)
-    rng = np.random.default_rng(seed)
-    directions = sphere.vertices
-    radius = np.ones(len(directions))
-    for _ in range(8):
-        axis = rng.normal(size=3)
-        axis /= np.linalg.norm(axis)
-        radius += rng.uniform(-0.3, 0.5) * np.exp(-10.0 * (1.0 - directions @ axis))
-    return normalise(trimesh.Trimesh(directions * radius[:, None] * np.array([1.0, 0.8, 0.9]), sphere.faces))
+    return lobed_blob(seed, lobes=8, subdivisions=subdivisions, squash=(1.0, 0.8, 0.9), sharpness=10.0,
+                      dent=-0.3, bulge=0.5)
 
 
 @pytest.fixture(scope="session")
