@@ -36,6 +36,10 @@ def test_pipeline_end_to_end(small_dataset, tmp_path, capsys):
     assert (tmp_path / "run" / "metrics.csv").is_file()
     assert (tmp_path / "run" / "predictions_val.csv").is_file()
     assert set(result.calibration) == {"volume", "surface_area"}
+    from coralmeter.inference import load_model
+
+    # trained on noisy depth clouds, so predict extracts with the same noise model
+    assert load_model(result.weights).trained_on["extractor_options"] == {"noise": True}
 
     assert main(["evaluate", "--dataset", str(small_dataset), "--checkpoint", str(result.weights),
                  "--out", str(tmp_path / "eval")]) == 0

@@ -48,7 +48,9 @@ def predict_scene(scene: str | Path, checkpoint: str | Path | None = None, extra
     """Extract a cloud from ``scene`` and predict; absolute units when a scale is known.
 
     The scale comes from ``max_dimension`` (the colony's real largest extent) or, failing
-    that, from a metric scene (``"scale": {"unit_cm": ...}`` in transforms.json).
+    that, from a metric scene (``"scale": {"unit_cm": ...}`` in transforms.json). The
+    extractor runs with the settings the model was trained on (e.g. the depth noise model),
+    which ``extractor_options`` can override.
 
     Returns:
         The prediction and timing details (seconds per stage).
@@ -67,7 +69,9 @@ def predict_scene(scene: str | Path, checkpoint: str | Path | None = None, extra
         )
     length_cm = parse_length_cm(max_dimension) if max_dimension is not None else None
     started = time.perf_counter()
-    cloud = extract_scene(scene, extractor, **(extractor_options or {}))
+    options = dict(model.trained_on.get("extractor_options", {})) if extractor == trained_on else {}
+    options.update(extractor_options or {})
+    cloud = extract_scene(scene, extractor, **options)
     extracted = time.perf_counter()
     normalised = predict_cloud(model, cloud)
     predicted = time.perf_counter()

@@ -99,7 +99,7 @@ class CoralPointDataset(TorchDataset):
         if ids is not None:
             wanted = set(ids)
             records = [r for r in records if r.id in wanted]
-        self.sampling, self.augment, self.seed = sampling, augment, seed
+        self.sampling, self.augment, self.seed, self.extractor = sampling, augment, seed, extractor
         self.records: list[CoralRecord] = []
         self.points: list[np.ndarray] = []
         self.confidence: list[np.ndarray] = []

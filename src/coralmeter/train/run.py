@@ -112,13 +112,26 @@ def train(dataset_root: str | Path, out: str | Path, config: TrainConfig, resume
     model.calibration = calibration_factors(rows)
     write_predictions(out / "predictions_val.csv", rows, model.calibration)
     trained_on = {"dataset": str(dataset_root), "train_corals": len(train_set), "val_corals": len(val_set),
-                  "extractor": config.extractor, "preset": config.preset, "epochs": trainer.current_epoch}
+                  "extractor": config.extractor, "extractor_options": _extractor_options(dataset_root, train_set),
+                  "preset": config.preset, "epochs": trainer.current_epoch}
     export_weights(model, result.weights, trained_on)
     result.calibration = model.calibration
     result.seconds = time.time() - started
     write_json(out / "summary.json", {"best_checkpoint": str(best), "weights": str(result.weights),
                                        "calibration": model.calibration, "seconds": result.seconds, **trained_on})
     return result
+
+
+def _extractor_options(dataset_root: str | Path, train_set: CoralPointDataset) -> dict[str, Any]:
+    """The extractor settings of the training clouds that predict must repeat (the noise model).
+
+    A model trained on noisy depth clouds reads clean ones as a different, smaller coral, so
+    the checkpoint records the setting and ``predict`` applies it by default.
+    """
+    record = train_set.records[0]
+    meta = PointCloud.load(Dataset(dataset_root).points_path(record.id, train_set.extractor)).meta
+    settings = meta.get("settings", {})
+    return {"noise": True} if settings.get("noise") else {}
 
 
 def _loaded_from(checkpoint: Path, config: TrainConfig) -> LoadedModel:
