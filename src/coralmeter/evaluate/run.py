@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 from typing import Any
 
@@ -14,6 +15,25 @@ from coralmeter.inference import load_model
 from coralmeter.io.atomic import write_json
 from coralmeter.train.data import TARGETS
 from coralmeter.train.run import predict_split, write_predictions
+
+log = logging.getLogger(__name__)
+
+
+def _warn_on_setting_mismatch(model, dataset_root, split: str, extractor: str) -> None:
+    """Warn when the clouds were extracted with other settings (noise) than the model's training clouds."""
+    from coralmeter.extract.base import PointCloud
+    from coralmeter.io.dataset import Dataset
+
+    dataset = Dataset(dataset_root)
+    expected = bool(model.trained_on.get("extractor_options", {}).get("noise", False))
+    for record in dataset.records(split):
+        path = dataset.points_path(record.id, extractor)
+        if path.is_file():
+            found = bool(PointCloud.load(path).meta.get("settings", {}).get("noise", False))
+            if found != expected:
+                log.warning("the model was trained on %s clouds but %s's are %s: expect biased numbers",
+                            "noisy" if expected else "clean", dataset_root, "noisy" if found else "clean")
+            return
 
 
 def evaluate(dataset_root: str | Path, out: str | Path, checkpoint: str | Path | None = None, split: str = "test",
@@ -36,6 +56,7 @@ def evaluate(dataset_root: str | Path, out: str | Path, checkpoint: str | Path |
             f"the model was trained on {model.config.extractor!r} clouds, not {extractor!r}: "
             f"pass --force to evaluate anyway"
         )
+    _warn_on_setting_mismatch(model, dataset_root, split, extractor)
     rows = predict_split(model, dataset_root, split, extractor=extractor, progress=progress)
     if not rows:
         raise CoralmeterError(f"no {split} corals in {dataset_root} have {extractor} points: run 'coralmeter extract' first")
