@@ -9,6 +9,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.ticker import NullFormatter  # noqa: E402
 import numpy as np  # noqa: E402
 
 from coralmeter.io.atomic import atomic_path  # noqa: E402
@@ -41,6 +42,9 @@ def plot_all(rows: list[dict[str, Any]], out: Path, thresholds: dict[str, float]
         axis.plot([low, high], [low, high], "k--", lw=1)
         axis.set(xscale="log", yscale="log", xlabel=f"ground truth {LABELS[target]}", ylabel="predicted ± σ",
                  title=LABELS[target])
+        # labels on every minor tick of a short log axis run into each other
+        axis.xaxis.set_minor_formatter(NullFormatter())
+        axis.yaxis.set_minor_formatter(NullFormatter())
     figure.tight_layout()
     _save(figure, paths[0])
 
