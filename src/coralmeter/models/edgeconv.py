@@ -63,15 +63,25 @@ def neighbour_argmax(values: Tensor, idx: Tensor, chunk_size: int | None = None)
     batch, n_points, channels = values.shape
     k = idx.shape[-1]
     if chunk_size is None:
-        chunk_size = max(1, DEFAULT_GATHER_ELEMENTS // (batch * k * channels))
+        chunk_size = max(1, DEFAULT_GATHER_ELEMENTS // (batch * channels))
     flat = values.detach().reshape(batch * n_points, channels)
     offset = (torch.arange(batch, device=idx.device) * n_points).view(-1, 1, 1)
+    slot_dtype = torch.uint8 if k <= 256 else torch.int64
     chunks = []
     with torch.no_grad():
         for start in range(0, idx.shape[1], chunk_size):
             ids = idx[:, start:start + chunk_size]
-            gathered = flat.index_select(0, (ids + offset).reshape(-1)).view(*ids.shape, channels)
-            chunks.append(ids.gather(2, gathered.argmax(2)))
+            rows = (ids + offset).reshape(-1, k)  # (B * m, k)
+            # A running maximum over the k slots: torch's arg-max over the k axis of a
+            # (B, m, k, C) gather is several times slower on CPU.
+            best_value = flat.index_select(0, rows[:, 0])
+            best_slot = torch.zeros(best_value.shape, dtype=slot_dtype, device=values.device)
+            for slot in range(1, k):
+                value = flat.index_select(0, rows[:, slot])
+                larger = value > best_value  # strict: ties keep the first neighbour, as argmax does
+                best_value = torch.maximum(best_value, value)
+                best_slot.masked_fill_(larger, slot)
+            chunks.append(ids.reshape(-1, k).gather(1, best_slot.long()).view(batch, -1, channels))
     return torch.cat(chunks, dim=1)
 
 
