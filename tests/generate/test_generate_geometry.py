@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from coralmeter.generate.field import separate_touching
 from coralmeter.generate.geometry import ground_truth, normalise, scanline_estimates
 
 
@@ -50,3 +51,19 @@ def test_scanline_volume_flips_sign_for_inward_winding():
     mesh.invert()
     volume, _ = scanline_estimates(mesh, directions=8, lines=80)
     assert volume < 0
+
+
+def test_separate_touching_opens_an_edge_contact():
+    # Two cubes meeting along one edge, each with its own vertices there: a closed mesh whose
+    # shared edge has four faces once the coincident vertices are merged (not a volume).
+    a = trimesh.creation.box(bounds=[[0, 0, 0], [1, 1, 1]])
+    b = trimesh.creation.box(bounds=[[1, 1, 0], [2, 2, 1]])
+    touching = trimesh.util.concatenate([a, b])
+    assert not trimesh.Trimesh(touching.vertices, touching.faces).is_volume
+    vertices = separate_touching(touching.vertices, touching.faces, 1e-6)
+    apart = trimesh.Trimesh(vertices, touching.faces)
+    assert apart.is_volume and len(apart.vertices) == len(touching.vertices)
+    assert 1.8 < apart.volume < 2.0  # each cube loses a sliver along the edge (a tenth of its faces there)
+    on_edge = np.all(np.isclose(touching.vertices[:, :2], 1.0), axis=1)
+    assert on_edge.sum() == 4
+    np.testing.assert_array_equal(vertices[~on_edge], touching.vertices[~on_edge])

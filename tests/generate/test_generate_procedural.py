@@ -1,7 +1,10 @@
 """Procedural corals: watertight, normalised, coloured, deterministic, with trustworthy ground truth."""
 
+import io
+
 import numpy as np
 import pytest
+import trimesh
 
 from coralmeter.errors import CoralmeterError, MissingExtraError
 from coralmeter.generate import GENERATORS, GenerateConfig, generate_coral, scanline_estimates
@@ -16,11 +19,29 @@ def test_at_least_seven_growth_forms():
     assert GENERATORS["procedural"]().morphologies == tuple(FORMS)
 
 
+def reloaded(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+    """The mesh as a user gets it back: saved as PLY (float32), read with trimesh's defaults,
+    which merge coincident vertices."""
+    return trimesh.load(io.BytesIO(mesh.export(file_type="ply")), file_type="ply")
+
+
 @pytest.mark.parametrize("morphology", FORMS)
 def test_watertight_on_many_seeds_at_low_resolution(morphology):
     for seed in range(8):
         mesh = generate_coral(seed, morphology, resolution=40).mesh
         assert mesh.is_volume, (morphology, seed)
+        assert reloaded(mesh).is_volume, (morphology, seed)
+
+
+@pytest.mark.parametrize("seed", [2119363240, 3891107939, 3195639817])
+def test_saved_mesh_stays_a_volume_where_simplification_pinched_it(seed):
+    # Massive colonies whose simplified surface touched itself at points: the split vertices
+    # coincided, and trimesh.load merged them into non-manifold points.
+    mesh = generate_coral(seed, "massive", resolution=128).mesh
+    again = reloaded(mesh)
+    assert again.is_volume
+    assert len(again.vertices) == len(mesh.vertices)
+    assert again.volume == pytest.approx(mesh.volume, rel=1e-6)
 
 
 @pytest.mark.parametrize("morphology", FORMS)
@@ -28,7 +49,7 @@ def test_watertight_normalised_and_coloured_at_default_resolution(morphology):
     for seed in (100, 101):
         coral = generate_coral(seed, morphology, resolution=DEFAULT_RESOLUTION)
         mesh = coral.mesh
-        assert mesh.is_volume, (morphology, seed)
+        assert mesh.is_volume and reloaded(mesh).is_volume, (morphology, seed)
         assert len(mesh.split(only_watertight=False)) == 1
         assert len(mesh.faces) <= 150_000
         np.testing.assert_allclose(mesh.extents.max(), 1.0, atol=1e-6)

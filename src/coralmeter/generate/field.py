@@ -18,6 +18,7 @@ import numpy as np
 import trimesh
 from scipy import ndimage, sparse
 from scipy.sparse import csgraph
+from scipy.spatial import cKDTree
 from skimage.measure import marching_cubes
 
 MAX_FACES = 150_000
@@ -157,8 +158,11 @@ class Field:
         spacing = self.grid.spacing
         if not (self.values < 0).any():
             raise ValueError("the field has no inside voxel")
-        # A value of exactly 0 would put a vertex on a grid node and make zero-area triangles.
-        values = np.where(self.values == 0, np.float32(1e-4 * spacing), self.values)
+        # A value at (or within float32 rounding of) 0 puts vertices of several cube edges on
+        # one grid node: triangles of near-zero area whose corners merge once saved as float32.
+        # Keeping |value| >= 1 % of a cell keeps every vertex that far from the nodes.
+        margin = np.float32(0.01 * spacing)
+        values = np.where(np.abs(self.values) < margin, np.where(self.values < 0, -margin, margin), self.values)
         values[[0, -1], :, :] = values[:, [0, -1], :] = values[:, :, [0, -1]] = spacing
         vertices, faces, _, _ = marching_cubes(values, 0.0, spacing=(spacing,) * 3)
         vertices, faces = largest_shell(vertices + self.grid.origin, faces)
@@ -174,7 +178,33 @@ class Field:
         # manifold3d splits vertices where two shells touched at a point; only now are those
         # specks separate shells, so pick the largest again.
         vertices, faces = largest_shell(np.asarray(out.vert_properties)[:, :3], np.asarray(out.tri_verts, dtype=np.int64))
+        # Those split copies still share a position: a reader that merges coincident vertices
+        # (trimesh.load does) would make the point non-manifold again.
+        vertices = separate_touching(vertices, faces, 1e-3 * spacing)
         return trimesh.Trimesh(vertices, faces, process=False)
+
+
+def separate_touching(vertices: np.ndarray, faces: np.ndarray, distance: float, step: float = 0.1) -> np.ndarray:
+    """Move apart vertices that lie within ``distance`` of another vertex of the mesh.
+
+    Where a simplified surface touches itself at a point, the mesh has two vertices there, one
+    on each sheet. Each is moved ``step`` of the way towards the centroid of its own neighbours,
+    into its own sheet, which opens a gap of about ``step`` of an edge length between them and
+    changes volume and area by a negligible amount. Returns new vertices; faces are unchanged.
+    """
+    pairs = cKDTree(vertices).query_pairs(distance, output_type="ndarray")
+    if len(pairs) == 0:
+        return vertices
+    moved = np.unique(pairs)
+    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    edges = edges[np.isin(edges[:, 0], moved)]
+    total = np.zeros((len(vertices), 3))
+    np.add.at(total, edges[:, 0], vertices[edges[:, 1]])
+    count = np.bincount(edges[:, 0], minlength=len(vertices))[moved]
+    out = vertices.copy()
+    centroid = total[moved] / np.maximum(count, 1)[:, None]
+    out[moved] += step * (centroid - vertices[moved])
+    return out
 
 
 def largest_shell(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
