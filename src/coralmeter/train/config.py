@@ -97,15 +97,15 @@ def _paper() -> TrainConfig:
 
 def _cpu() -> TrainConfig:
     # Shrunk so that about 1 000 corals train in under an hour on 2 CPU cores: 512 points,
-    # 16 neighbours, half the channels, batches of 16 with a larger learning rate, a short
+    # 16 neighbours, half the channels, batches of 16 with a larger learning rate, a 30-epoch
     # cosine schedule, and the global descriptors to make up for the sparse point sample.
     return TrainConfig(
         preset="cpu",
         model=ModelSettings(k=16, channels=(32, 32, 64, 64, 128), embedding=256, hidden=(256, 64), dropout=0.3,
                             descriptors=True),
         sampling=PointSampling(n_points=512, max_stored_points=40_000),
-        batch_size=16, lr=2e-3, weight_decay=1e-4, t_max=14, eta_min=2e-5, max_epochs=14, patience=6,
-        max_time_minutes=45.0,
+        batch_size=16, lr=2e-3, weight_decay=1e-4, t_max=30, eta_min=2e-5, max_epochs=30, patience=10,
+        max_time_minutes=55.0,
     )
 
 
