@@ -10,6 +10,7 @@ paper's test corals span 67x in volume and 10x in area), and writes docs/distrib
 from __future__ import annotations
 
 import argparse
+import io
 import time
 from pathlib import Path
 
@@ -18,6 +19,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import trimesh  # noqa: E402
 
 from coralmeter.generate.dataset import coral_seed, generate_coral  # noqa: E402
 from coralmeter.generate.procedural import MORPHOLOGIES  # noqa: E402
@@ -25,12 +27,18 @@ from coralmeter.parallel import run_tasks  # noqa: E402
 
 
 def measure(task: tuple[int, str, int]) -> tuple[str, float, float, float, int, bool]:
-    """(morphology, seconds, volume, area, faces, is_volume) of one generated coral."""
+    """(morphology, seconds, volume, area, faces, is_volume) of one generated coral.
+
+    is_volume is checked on the mesh as a user gets it: saved as PLY (float32) and read back
+    with trimesh's defaults, which merge coincident vertices.
+    """
     seed, morphology, resolution = task
     start = time.perf_counter()
     mesh = generate_coral(seed, morphology, resolution).mesh
     seconds = time.perf_counter() - start
-    return morphology, seconds, float(mesh.volume), float(mesh.area), len(mesh.faces), bool(mesh.is_volume)
+    again = trimesh.load(io.BytesIO(mesh.export(file_type="ply")), file_type="ply")
+    closed = bool(mesh.is_volume and again.is_volume)
+    return morphology, seconds, float(mesh.volume), float(mesh.area), len(mesh.faces), closed
 
 
 def main() -> None:
@@ -52,7 +60,7 @@ def main() -> None:
     watertight = sum(r[5] for r in results)
 
     print(f"{args.count} corals at resolution {args.resolution}: {wall:.0f} s wall with {args.workers} worker(s), "
-          f"{3600 * args.count / wall:.0f} corals/hour; {watertight}/{args.count} is_volume")
+          f"{3600 * args.count / wall:.0f} corals/hour; {watertight}/{args.count} is_volume after a PLY round trip")
     print(f"{'morphology':12s} {'n':>4s} {'s/coral':>8s} {'max s':>6s} {'faces':>7s} {'max faces':>9s} "
           f"{'volume min-max':>16s} {'area min-max':>14s}")
     for name in names:
