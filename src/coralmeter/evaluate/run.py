@@ -14,7 +14,7 @@ from coralmeter.evaluate.plots import plot_all
 from coralmeter.inference import load_model
 from coralmeter.io.atomic import write_json
 from coralmeter.train.data import TARGETS
-from coralmeter.train.run import predict_split, write_predictions
+from coralmeter.train.run import predict_split, repeatable_options, write_predictions
 
 log = logging.getLogger(__name__)
 
@@ -29,7 +29,7 @@ def _warn_on_setting_mismatch(model, dataset_root, split: str, extractor: str) -
     for record in dataset.records(split):
         path = dataset.points_path(record.id, extractor)
         if path.is_file():
-            found = bool(PointCloud.load(path).meta.get("settings", {}).get("noise", False))
+            found = bool(repeatable_options(PointCloud.load(path)).get("noise", False))
             if found != expected:
                 log.warning("the model was trained on %s clouds but %s's are %s: expect biased numbers",
                             "noisy" if expected else "clean", dataset_root, "noisy" if found else "clean")

@@ -187,8 +187,8 @@ class Field:
 def separate_touching(vertices: np.ndarray, faces: np.ndarray, distance: float, step: float = 0.1) -> np.ndarray:
     """Move apart vertices that lie within ``distance`` of another vertex of the mesh.
 
-    Where a simplified surface touches itself at a point, the mesh has two vertices there, one
-    on each sheet. Each is moved ``step`` of the way towards the centroid of its own neighbours,
+    Where a simplified surface touches itself (at a point or along an edge), the mesh has two
+    vertices at each contact, one on each sheet. Each is moved ``step`` of the way towards the centroid of its own neighbours,
     into its own sheet, which opens a gap of about ``step`` of an edge length between them and
     changes volume and area by a negligible amount. Returns new vertices; faces are unchanged.
     """

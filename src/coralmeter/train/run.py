@@ -129,9 +129,12 @@ def _extractor_options(dataset_root: str | Path, train_set: CoralPointDataset) -
     the checkpoint records the setting and ``predict`` applies it by default.
     """
     record = train_set.records[0]
-    meta = PointCloud.load(Dataset(dataset_root).points_path(record.id, train_set.extractor)).meta
-    settings = meta.get("settings", {})
-    return {"noise": True} if settings.get("noise") else {}
+    return repeatable_options(PointCloud.load(Dataset(dataset_root).points_path(record.id, train_set.extractor)))
+
+
+def repeatable_options(cloud: PointCloud) -> dict[str, Any]:
+    """The extractor settings of ``cloud`` that a model's inputs depend on: ``{"noise": True}`` or ``{}``."""
+    return {"noise": True} if cloud.meta.get("settings", {}).get("noise") else {}
 
 
 def _loaded_from(checkpoint: Path, config: TrainConfig) -> LoadedModel:
