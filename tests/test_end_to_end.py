@@ -36,7 +36,12 @@ def test_pipeline_end_to_end(small_dataset, tmp_path, capsys):
     assert (tmp_path / "run" / "metrics.csv").is_file()
     assert (tmp_path / "run" / "predictions_val.csv").is_file()
     assert set(result.calibration) == {"volume", "surface_area"}
+    from coralmeter.extract.base import PointCloud
     from coralmeter.inference import load_model
+
+    # the descriptor groups the tiny preset reads were stored with each cloud
+    stored = PointCloud.load(Dataset(small_dataset).points_path("coral_000000", "depth")).meta["descriptors"]
+    assert set(stored) == {"local_shape", "silhouettes"}
 
     # trained on noisy depth clouds, so predict extracts with the same noise model
     assert load_model(result.weights).trained_on["extractor_options"] == {"noise": True}

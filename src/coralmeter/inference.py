@@ -12,7 +12,8 @@ import torch
 
 from coralmeter.errors import CoralmeterError
 from coralmeter.extract.base import PointCloud
-from coralmeter.models.descriptors import cloud_descriptors
+from coralmeter.io.scene import Scene
+from coralmeter.models.descriptors import model_descriptors
 from coralmeter.train.config import TrainConfig
 from coralmeter.train.data import TARGETS, cloud_to_input, normalise_confidence, select_points, symmetry_transform
 
@@ -104,8 +105,10 @@ class Prediction:
 
 @torch.no_grad()
 def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: int = 0,
-                  calibrated: bool = True) -> Prediction:
+                  calibrated: bool = True, scene: Scene | str | Path | None = None) -> Prediction:
     """Predict one coral, averaging ``passes`` random point subsets and symmetries.
+
+    ``scene`` (the scene the cloud came from) is needed by models that read silhouettes.
 
     The spread of the passes adds to the network's own variance, then the calibration factor
     (fit on the validation split) scales the standard deviation.
@@ -118,9 +121,9 @@ def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: 
         symmetry_transform(cloud_to_input(points, confidence, sampling.n_points, rng, sampling.use_confidence), code % 8)
         for code in range(passes)
     ])
-    descriptors = None
-    if getattr(model.network, "n_descriptors", 0):
-        descriptors = torch.from_numpy(np.repeat(cloud_descriptors(points)[None], passes, axis=0))
+    descriptors = model_descriptors(model.config.model, points, cloud, scene)
+    if descriptors is not None:
+        descriptors = torch.from_numpy(np.repeat(descriptors[None], passes, axis=0))
     outputs = model.network(torch.from_numpy(batch), descriptors)
     values: dict[str, float] = {}
     for target in TARGETS:

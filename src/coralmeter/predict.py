@@ -73,7 +73,7 @@ def predict_scene(scene: str | Path, checkpoint: str | Path | None = None, extra
     options.update(extractor_options or {})
     cloud = extract_scene(scene, extractor, **options)
     extracted = time.perf_counter()
-    normalised = predict_cloud(model, cloud)
+    normalised = predict_cloud(model, cloud, scene=scene_info)
     predicted = time.perf_counter()
     if length_cm is None and scene_info.unit_cm is not None:
         length_cm = cloud.scale * scene_info.unit_cm

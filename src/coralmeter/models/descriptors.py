@@ -14,17 +14,40 @@ computed once from *all* of a cloud's points and carry that information as a few
 * the three extents of the normalised cloud (the largest is 1).
 
 All are logarithms, so that multiplicative errors are additive for the network.
+
+Two more groups can be switched on: *local shape* (:func:`local_shape_descriptors`: how
+thick the cloud's surface is at three neighbourhood sizes, which tells sheets and thin
+branches from bulky parts) and the *silhouette* descriptors of
+:mod:`coralmeter.models.silhouettes`. Both are stored in the cloud's meta once computed.
+:func:`model_descriptors` assembles what a model's settings ask for.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Any
+
 import numpy as np
 from scipy import ndimage
-from scipy.spatial import ConvexHull, QhullError
+from scipy.spatial import ConvexHull, QhullError, cKDTree
+
+from coralmeter.errors import CoralmeterError
+from coralmeter.extract.base import PointCloud
+from coralmeter.io.scene import Scene
+from coralmeter.models.silhouettes import N_SILHOUETTE, VERSION, cached_descriptor, silhouette_descriptors
 
 GRIDS = (16, 32, 64, 128)
 FILL_GRIDS = (16, 32)
 N_DESCRIPTORS = len(GRIDS) + len(FILL_GRIDS) + 2 + 3
+LOCAL_GRID = 128
+"""The cloud is thinned to one point per cell of this grid first, which bounds the work."""
+LOCAL_RADII = (0.015, 0.03, 0.05)
+LOCAL_MAX_NEIGHBOURS = 384
+LOCAL_QUERIES = 3000
+THICKNESS_PERCENTILES = (10, 25, 50, 75, 90)
+FLATNESS_PERCENTILES = (25, 50, 75)
+N_LOCAL = len(LOCAL_RADII) * (len(THICKNESS_PERCENTILES) + len(FLATNESS_PERCENTILES))
+LOCAL_VERSION = 2
 _EPS = 1e-6
 _PAD = 4
 
@@ -65,3 +88,79 @@ def cloud_descriptors(points: np.ndarray, max_points: int = 200_000, seed: int =
     extents = np.ptp(points, axis=0) if len(points) else np.zeros(3)
     values += list(np.log(np.maximum(extents, 1e-3)))
     return np.asarray(values, dtype=np.float32)
+
+
+def local_shape_descriptors(points: np.ndarray, seed: int = 0) -> np.ndarray:
+    """How thick and how flat a normalised cloud's surface is locally.
+
+    The cloud is thinned to one point per cell of a ``LOCAL_GRID`` grid; within balls of each
+    radius of ``LOCAL_RADII`` around ``LOCAL_QUERIES`` random points, the covariance of the
+    points gives the surface's local thickness (the square root of its smallest eigenvalue:
+    the spread across the surface, which a thin leaf's two sides and the extractor's noise
+    both widen) and flatness (smallest over largest); percentiles of both, at each radius.
+    Balls, not k nearest neighbours, so that the values do not depend on how densely the
+    capture sampled the surface.
+
+    Shape:
+        points: (N, 3)
+        returns: (N_LOCAL,) float32
+    """
+    points = np.asarray(points, dtype=np.float64)
+    _, first = np.unique(np.floor(points * LOCAL_GRID).astype(np.int64), axis=0, return_index=True)
+    points = points[np.sort(first)]
+    if len(points) < 4:
+        return np.full(N_LOCAL, np.log(_EPS), dtype=np.float32)
+    rng = np.random.default_rng(seed)
+    queries = points[rng.choice(len(points), min(LOCAL_QUERIES, len(points)), replace=False)]
+    distance, index = cKDTree(points).query(queries, min(LOCAL_MAX_NEIGHBOURS, len(points)))
+    values = []
+    for radius in LOCAL_RADII:
+        weight = (distance <= radius).astype(np.float64)[..., None]
+        count = weight.sum(axis=1)
+        mean = (points[index] * weight).sum(axis=1) / count
+        offset = (points[index] - mean[:, None]) * weight
+        eigen = np.linalg.eigvalsh(np.einsum("nki,nkj->nij", offset, offset) / count[..., None])
+        enough = count[:, 0] >= 4
+        thickness = np.sqrt(np.maximum(eigen[enough, 0], 0.0))
+        flatness = thickness / np.sqrt(np.maximum(eigen[enough, 2], _EPS * _EPS))
+        if not enough.any():
+            thickness = flatness = np.zeros(1)
+        values += list(np.percentile(thickness, THICKNESS_PERCENTILES)) + list(np.percentile(flatness, FLATNESS_PERCENTILES))
+    return np.log(np.maximum(values, _EPS)).astype(np.float32)
+
+
+def descriptor_count(settings: Any) -> int:
+    """Length of the descriptor vector a model with these settings reads (0 = none)."""
+    count = N_DESCRIPTORS if getattr(settings, "descriptors", False) else 0
+    count += N_LOCAL if getattr(settings, "local_shape", False) else 0
+    return count + (N_SILHOUETTE if getattr(settings, "silhouettes", False) else 0)
+
+
+def model_descriptors(settings: Any, points: np.ndarray, cloud: PointCloud | None = None,
+                      scene: Scene | str | Path | None = None) -> np.ndarray | None:
+    """The descriptor vector a model with these settings reads, or None when it reads none.
+
+    Args:
+        settings: the model settings (``descriptors``, ``local_shape``, ``silhouettes``).
+        points: the normalised points the model is given (after its point selection).
+        cloud: the coral's cloud (local shape: all its points; silhouettes: the colony's
+            depth along each view); computed groups are cached in its meta.
+        scene: the coral's scene folder or scene (silhouettes: its masks and cameras).
+
+    Raises:
+        CoralmeterError: when the settings ask for silhouettes and no scene is given.
+    """
+    parts = []
+    if getattr(settings, "descriptors", False):
+        parts.append(cloud_descriptors(points))
+    if getattr(settings, "local_shape", False):
+        if cloud is None:
+            raise CoralmeterError("this model reads the cloud's local shape: give the whole cloud")
+        parts.append(cached_descriptor(cloud, "local_shape", LOCAL_VERSION, N_LOCAL,
+                                       lambda: local_shape_descriptors(cloud.normalized())))
+    if getattr(settings, "silhouettes", False):
+        if cloud is None or scene is None:
+            raise CoralmeterError("this model reads the colony's silhouettes: give the scene its cloud came from")
+        parts.append(cached_descriptor(cloud, "silhouettes", VERSION, N_SILHOUETTE,
+                                       lambda: silhouette_descriptors(scene, cloud)))
+    return np.concatenate(parts).astype(np.float32) if parts else None

@@ -28,7 +28,7 @@ from torch import Tensor, nn
 
 from coralmeter.models import BACKBONES
 from coralmeter.models.base import BackboneConfig, RegressionHead
-from coralmeter.models.descriptors import N_DESCRIPTORS
+from coralmeter.models.descriptors import descriptor_count
 
 TARGETS = ("volume", "surface_area")
 """Regressed quantities, in output order."""
@@ -149,7 +149,7 @@ def build_regressor(settings: Any, in_channels: int = 4) -> CoralRegressor:
     Args:
         settings: an object with ``backbone``, ``k``, ``channels``, ``embedding``, ``hidden``,
             ``dropout`` and ``shared_backbone`` attributes, and optionally ``descriptors``
-            (read global cloud descriptors too).
+            (read global cloud descriptors too) and ``silhouettes`` (and silhouette descriptors).
         in_channels: 4 = xyz + confidence, 3 = xyz only.
     """
     if settings.backbone not in BACKBONES:
@@ -160,6 +160,6 @@ def build_regressor(settings: Any, in_channels: int = 4) -> CoralRegressor:
               "head_hidden": tuple(settings.hidden), "dropout": settings.dropout}
     if "channels" in fields:
         values["channels"] = tuple(settings.channels)
-    n_descriptors = N_DESCRIPTORS if getattr(settings, "descriptors", False) else 0
+    n_descriptors = descriptor_count(settings)
     return CoralRegressor(settings.backbone, config_class(**values), shared_backbone=settings.shared_backbone,
                           n_descriptors=n_descriptors)

@@ -30,6 +30,11 @@ class ModelSettings:
     """One backbone with two heads instead of two separate networks (the paper's choice)."""
     descriptors: bool = False
     """Also feed global geometric descriptors of the whole cloud to the heads (not in the paper)."""
+    local_shape: bool = False
+    """Also feed local surface thickness and flatness of the whole cloud to the heads (not in the paper)."""
+    silhouettes: bool = False
+    """Also feed silhouette-thickness descriptors of the scene's masks to the heads (not in the paper;
+    needs masks at prediction time)."""
 
 
 @dataclass
@@ -98,11 +103,12 @@ def _paper() -> TrainConfig:
 def _cpu() -> TrainConfig:
     # Shrunk so that about 1 000 corals train in under an hour on 2 CPU cores: 512 points,
     # 16 neighbours, half the channels, batches of 16 with a larger learning rate, a 30-epoch
-    # cosine schedule, and the global descriptors to make up for the sparse point sample.
+    # cosine schedule, the global descriptors to make up for the sparse point sample, and the
+    # local-shape and silhouette descriptors for the thickness of thin parts.
     return TrainConfig(
         preset="cpu",
         model=ModelSettings(k=16, channels=(32, 32, 64, 64, 128), embedding=256, hidden=(256, 64), dropout=0.3,
-                            descriptors=True),
+                            descriptors=True, local_shape=True, silhouettes=True),
         sampling=PointSampling(n_points=512, max_stored_points=40_000),
         batch_size=16, lr=2e-3, weight_decay=1e-4, t_max=30, eta_min=2e-5, max_epochs=30, patience=10,
         max_time_minutes=55.0,
@@ -112,7 +118,8 @@ def _cpu() -> TrainConfig:
 def _tiny() -> TrainConfig:
     return TrainConfig(
         preset="tiny",
-        model=ModelSettings(k=8, channels=(8, 8, 16), embedding=32, hidden=(16,), dropout=0.0, descriptors=True),
+        model=ModelSettings(k=8, channels=(8, 8, 16), embedding=32, hidden=(16,), dropout=0.0, descriptors=True,
+                            local_shape=True, silhouettes=True),
         sampling=PointSampling(n_points=128, max_stored_points=2_000),
         batch_size=2, lr=1e-3, t_max=2, eta_min=1e-5, max_epochs=2, patience=2,
     )

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import copy
 import logging
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -13,7 +15,8 @@ from torch.utils.data import Dataset as TorchDataset
 from coralmeter.errors import CoralmeterError
 from coralmeter.extract.base import PointCloud
 from coralmeter.io.dataset import CoralRecord, Dataset
-from coralmeter.models.descriptors import cloud_descriptors
+from coralmeter.models.descriptors import model_descriptors
+from coralmeter.models.silhouettes import META_KEY
 
 log = logging.getLogger(__name__)
 
@@ -88,12 +91,16 @@ class CoralPointDataset(TorchDataset):
     """Corals of one split with their clouds held in memory.
 
     Each item is a fresh random subset of the coral's points (and, when ``augment``, a random
-    bbox-preserving symmetry), with the normalised ground truth and, when ``descriptors``,
-    the global descriptors of the coral's whole cloud.
+    bbox-preserving symmetry), with the normalised ground truth and the descriptors that
+    ``model`` asks for (:func:`coralmeter.models.descriptors.model_descriptors`). Silhouette
+    descriptors computed here are stored in the cloud's file, so that it happens once.
     """
 
     def __init__(self, root: str | Path, split: str, extractor: str, sampling: PointSampling,
-                 augment: bool = False, seed: int = 0, ids: list[str] | None = None, descriptors: bool = False):
+                 augment: bool = False, seed: int = 0, ids: list[str] | None = None, model: Any = None,
+                 progress: bool = False):
+        from tqdm.auto import tqdm
+
         self.dataset = Dataset(root).require()
         records = self.dataset.records(split)
         if ids is not None:
@@ -106,14 +113,19 @@ class CoralPointDataset(TorchDataset):
         self.descriptors: list[np.ndarray] = []
         missing = 0
         rng = np.random.default_rng(seed)
-        for record in records:
+        for record in tqdm(records, desc=f"load {split}", unit="coral", disable=not progress):
             path = self.dataset.points_path(record.id, extractor)
             if not path.is_file():
                 missing += 1
                 continue
-            points, confidence = select_points(PointCloud.load(path), sampling.selection)
-            if descriptors:
-                self.descriptors.append(cloud_descriptors(points))
+            cloud = PointCloud.load(path)
+            points, confidence = select_points(cloud, sampling.selection)
+            cached = copy.deepcopy(cloud.meta.get(META_KEY))
+            values = model_descriptors(model, points, cloud, self.dataset.scene_dir(record.id))
+            if values is not None:
+                self.descriptors.append(values)
+            if cloud.meta.get(META_KEY) != cached:
+                cloud.save(path)
             if len(points) > sampling.max_stored_points:
                 keep = rng.choice(len(points), sampling.max_stored_points, replace=False)
                 points, confidence = points[keep], confidence[keep]

@@ -74,11 +74,10 @@ def train(dataset_root: str | Path, out: str | Path, config: TrainConfig, resume
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "config.json", {"dataset": str(dataset_root), **config.to_dict()})
     seed_everything(config.seed)
-    descriptors = config.model.descriptors
     train_set = CoralPointDataset(dataset_root, "train", config.extractor, config.sampling, augment=config.augment,
-                                  seed=config.seed, ids=train_ids, descriptors=descriptors)
+                                  seed=config.seed, ids=train_ids, model=config.model, progress=progress)
     val_set = CoralPointDataset(dataset_root, "val", config.extractor, config.sampling, seed=config.seed + 1,
-                                descriptors=descriptors)
+                                model=config.model, progress=progress)
     if len(train_set) == 0 or len(val_set) == 0:
         raise CoralmeterError(
             f"{dataset_root}: {len(train_set)} train and {len(val_set)} val corals have {config.extractor} points: "
@@ -164,7 +163,8 @@ def predict_split(model: LoadedModel, dataset_root: str | Path, split: str, cali
         path = dataset.points_path(record.id, extractor)
         if not path.is_file():
             continue
-        prediction = predict_cloud(model, PointCloud.load(path), calibrated=calibrated)
+        prediction = predict_cloud(model, PointCloud.load(path), calibrated=calibrated,
+                                   scene=dataset.scene_dir(record.id))
         rows.append({
             "id": record.id, "morphology": record.morphology,
             "volume": record.volume, "volume_pred": prediction.volume, "volume_std": prediction.volume_std,
