@@ -42,3 +42,17 @@ def test_regressor_reads_descriptors():
     assert not torch.allclose(first, second)
     with pytest.raises(ValueError, match="descriptors"):
         model(points)
+
+
+def test_descriptors_far_outside_the_training_range_are_clamped():
+    config = DGCNNConfig(k=4, channels=(8, 8), embedding_dim=16, head_hidden=(8,), dropout=0.0)
+    model = CoralRegressor("dgcnn", config, n_descriptors=N_DESCRIPTORS).eval()
+    model.set_target_prior(volume=0.05, surface_area=3.0)
+    model.set_descriptor_stats(torch.zeros(N_DESCRIPTORS), torch.ones(N_DESCRIPTORS))
+    points = torch.rand(1, 32, 4)
+    with torch.no_grad():
+        far = model(points, torch.full((1, N_DESCRIPTORS), 10.0))["volume"][0]
+        farther = model(points, torch.full((1, N_DESCRIPTORS), 1000.0))["volume"][0]
+        inside = model(points, torch.full((1, N_DESCRIPTORS), 1.0))["volume"][0]
+    assert torch.equal(far, farther)
+    assert not torch.equal(far, inside)

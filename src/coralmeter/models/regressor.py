@@ -30,6 +30,9 @@ from coralmeter.models import BACKBONES
 from coralmeter.models.base import BackboneConfig, RegressionHead
 from coralmeter.models.descriptors import descriptor_count
 
+DESCRIPTOR_CLAMP = 5.0
+"""Standardised descriptors are clamped to ± this many training standard deviations."""
+
 TARGETS = ("volume", "surface_area")
 """Regressed quantities, in output order."""
 LOG_MEAN_RANGE = (-10.0, 10.0)
@@ -134,7 +137,9 @@ class CoralRegressor(nn.Module):
         for number, target in enumerate(TARGETS):
             feature = shared if shared is not None else self.backbones[target](x)
             if self.n_descriptors:
-                standard = (descriptors - self.descriptor_mean) / self.descriptor_std
+                # clamped, so that a capture unlike the training set's cannot throw the head far off
+                standard = ((descriptors - self.descriptor_mean) / self.descriptor_std).clamp(-DESCRIPTOR_CLAMP,
+                                                                                               DESCRIPTOR_CLAMP)
                 feature = torch.cat([feature, self.descriptor_mlps[target](standard)], dim=-1)
             raw = self.heads[target](feature)
             log_mean = soft_clamp(raw[:, 0], *LOG_MEAN_RANGE) + self.log_prior[number]
