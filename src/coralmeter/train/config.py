@@ -32,8 +32,8 @@ class ModelSettings:
     """Also feed global geometric descriptors of the whole cloud to the heads (not in the paper)."""
     local_shape: bool = False
     """Also feed local surface thickness and flatness of the whole cloud to the heads (not in the paper).
-    Off in the presets: the values depend on the extractor's noise and the camera distance as
-    much as on the coral, so a model that reads them is only right for captures like its training set's."""
+    The values depend on the extractor's noise as much as on the coral: a model that reads them
+    must see clouds with its training clouds' noise (predict repeats it) and is wrong on clean ones."""
     silhouettes: bool = False
     """Also feed silhouette-thickness descriptors of the scene's masks to the heads (not in the paper;
     needs masks at prediction time)."""
@@ -106,12 +106,11 @@ def _cpu() -> TrainConfig:
     # Shrunk so that about 1 000 corals train in under an hour on 2 CPU cores: 512 points,
     # 16 neighbours, half the channels, batches of 16 with a larger learning rate, a 30-epoch
     # cosine schedule, the global descriptors to make up for the sparse point sample, and the
-    # silhouette descriptors for the thickness of thin parts. Not the local-shape descriptors:
-    # they measure the extractor's noise as much as the coral (see ModelSettings.local_shape).
+    # local-shape and silhouette descriptors for the thickness of thin parts.
     return TrainConfig(
         preset="cpu",
         model=ModelSettings(k=16, channels=(32, 32, 64, 64, 128), embedding=256, hidden=(256, 64), dropout=0.3,
-                            descriptors=True, silhouettes=True),
+                            descriptors=True, local_shape=True, silhouettes=True),
         sampling=PointSampling(n_points=512, max_stored_points=40_000),
         batch_size=16, lr=2e-3, weight_decay=1e-4, t_max=30, eta_min=2e-5, max_epochs=30, patience=10,
         max_time_minutes=55.0,
