@@ -7,10 +7,9 @@ import trimesh
 from coralmeter.errors import CoralmeterError
 from coralmeter.extract import extract_scene
 from coralmeter.extract.base import PointCloud
-from coralmeter.models import silhouettes
-from coralmeter.models.descriptors import (N_DESCRIPTORS, N_LOCAL, descriptor_count, local_shape_descriptors,
-                                           model_descriptors)
-from coralmeter.models.silhouettes import N_SILHOUETTE, cached_descriptor, silhouette_descriptors, view_statistics
+from coralmeter.models.descriptors import (META_KEY, N_DESCRIPTORS, N_LOCAL, cached_descriptor, descriptor_count,
+                                           local_shape_descriptors, model_descriptors)
+from coralmeter.models.silhouettes import N_SILHOUETTE, silhouette_descriptors, view_statistics
 from coralmeter.render import RenderConfig, render_scene
 from coralmeter.train.config import ModelSettings
 
@@ -90,7 +89,7 @@ def test_descriptor_cache_computes_once_per_version():
 
     np.testing.assert_array_equal(cached_descriptor(cloud, "group", 1, 2, fail), first)
     assert cached_descriptor(cloud, "group", 2, 2, lambda: np.array([3.0, 4.0])).tolist() == [3.0, 4.0]
-    assert cloud.meta[silhouettes.META_KEY]["group"] == {"version": 2, "values": [3.0, 4.0]}
+    assert cloud.meta[META_KEY]["group"] == {"version": 2, "values": [3.0, 4.0]}
 
 
 def test_model_descriptors_assemble_the_groups_asked_for(tubes):

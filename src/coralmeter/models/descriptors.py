@@ -25,7 +25,7 @@ branches from bulky parts) and the *silhouette* descriptors of
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 from scipy import ndimage
@@ -34,7 +34,8 @@ from scipy.spatial import ConvexHull, QhullError, cKDTree
 from coralmeter.errors import CoralmeterError
 from coralmeter.extract.base import PointCloud
 from coralmeter.io.scene import Scene
-from coralmeter.models.silhouettes import N_SILHOUETTE, VERSION, cached_descriptor, silhouette_descriptors
+from coralmeter.models.silhouettes import N_SILHOUETTE, silhouette_descriptors
+from coralmeter.models.silhouettes import VERSION as SILHOUETTE_VERSION
 
 GRIDS = (16, 32, 64, 128)
 FILL_GRIDS = (16, 32)
@@ -48,6 +49,8 @@ THICKNESS_PERCENTILES = (10, 25, 50, 75, 90)
 FLATNESS_PERCENTILES = (25, 50, 75)
 N_LOCAL = len(LOCAL_RADII) * (len(THICKNESS_PERCENTILES) + len(FLATNESS_PERCENTILES))
 LOCAL_VERSION = 2
+META_KEY = "descriptors"
+"""Key of the descriptor cache in a cloud's meta."""
 _EPS = 1e-6
 _PAD = 4
 
@@ -129,6 +132,19 @@ def local_shape_descriptors(points: np.ndarray, seed: int = 0) -> np.ndarray:
     return np.log(np.maximum(values, _EPS)).astype(np.float32)
 
 
+def cached_descriptor(cloud: PointCloud, name: str, version: int, size: int,
+                      compute: Callable[[], np.ndarray]) -> np.ndarray:
+    """A descriptor group of a cloud: from ``cloud.meta["descriptors"][name]`` when stored there
+    at this version, else ``compute()``, then stored there (save the cloud to keep it)."""
+    cache = cloud.meta.setdefault(META_KEY, {})
+    stored = cache.get(name)
+    if isinstance(stored, dict) and stored.get("version") == version and len(stored.get("values", ())) == size:
+        return np.asarray(stored["values"], dtype=np.float32)
+    values = np.asarray(compute(), dtype=np.float32)
+    cache[name] = {"version": version, "values": [float(v) for v in values]}
+    return values
+
+
 def descriptor_count(settings: Any) -> int:
     """Length of the descriptor vector a model with these settings reads (0 = none)."""
     count = N_DESCRIPTORS if getattr(settings, "descriptors", False) else 0
@@ -161,6 +177,6 @@ def model_descriptors(settings: Any, points: np.ndarray, cloud: PointCloud | Non
     if getattr(settings, "silhouettes", False):
         if cloud is None or scene is None:
             raise CoralmeterError("this model reads the colony's silhouettes: give the scene its cloud came from")
-        parts.append(cached_descriptor(cloud, "silhouettes", VERSION, N_SILHOUETTE,
+        parts.append(cached_descriptor(cloud, "silhouettes", SILHOUETTE_VERSION, N_SILHOUETTE,
                                        lambda: silhouette_descriptors(scene, cloud)))
     return np.concatenate(parts).astype(np.float32) if parts else None

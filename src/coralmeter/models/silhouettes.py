@@ -11,7 +11,7 @@ part seen there, and its integral over the silhouette grows like the colony's vo
 Each view's pixel size comes from the cameras and the cloud: the median camera-space depth of
 the cloud's points over the focal length, divided by the cloud's scale, so that every
 length is in the normalised units of the ground truth (bbox max side = 1). The cloud must
-therefore be in the scene's frame (every extractor's default).
+therefore be in the scene's frame (depth and carve always; vggt with align_to_scene).
 
 Per view: projected area A, V₁ = ∫ d dA and V₂ = ∫ d² dA (d the distance to the
 silhouette's edge) and percentiles of d on the ridge; then over the views: mean, largest
@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 from scipy import ndimage
@@ -38,8 +37,6 @@ VERSION = 1
 """Bumped whenever the descriptors' definition changes, so that cached values are recomputed."""
 RIDGE_PERCENTILES = (10, 25, 50, 75, 90)
 N_SILHOUETTE = 7 + 3 * len(RIDGE_PERCENTILES) + 4
-META_KEY = "descriptors"
-"""Key of the descriptor cache in a cloud's meta."""
 _DEPTH_SAMPLE = 10_000
 _MIN_PIXELS = 10
 _EPS = 1e-6
@@ -112,16 +109,3 @@ def silhouette_descriptors(scene: Scene | str | Path, cloud: PointCloud, seed: i
         second.mean(), second.min(), np.median(second / area), np.min(first / area),
     ]
     return np.log(np.maximum(values, _EPS)).astype(np.float32)
-
-
-def cached_descriptor(cloud: PointCloud, name: str, version: int, size: int,
-                      compute: Callable[[], np.ndarray]) -> np.ndarray:
-    """A descriptor group of a cloud: from ``cloud.meta["descriptors"][name]`` when stored there
-    at this version, else ``compute()``, then stored there (save the cloud to keep it)."""
-    cache = cloud.meta.setdefault(META_KEY, {})
-    stored = cache.get(name)
-    if isinstance(stored, dict) and stored.get("version") == version and len(stored.get("values", ())) == size:
-        return np.asarray(stored["values"], dtype=np.float32)
-    values = np.asarray(compute(), dtype=np.float32)
-    cache[name] = {"version": version, "values": [float(v) for v in values]}
-    return values

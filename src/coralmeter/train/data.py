@@ -15,8 +15,7 @@ from torch.utils.data import Dataset as TorchDataset
 from coralmeter.errors import CoralmeterError
 from coralmeter.extract.base import PointCloud
 from coralmeter.io.dataset import CoralRecord, Dataset
-from coralmeter.models.descriptors import model_descriptors
-from coralmeter.models.silhouettes import META_KEY
+from coralmeter.models.descriptors import META_KEY, model_descriptors
 
 log = logging.getLogger(__name__)
 
