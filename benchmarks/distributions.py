@@ -21,7 +21,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import trimesh  # noqa: E402
 
-from coralmeter.generate.dataset import coral_seed, generate_coral  # noqa: E402
+from coralmeter.generate import generate_coral  # noqa: E402
+from coralmeter.generate.dataset import coral_seed  # noqa: E402
 from coralmeter.generate.procedural import MORPHOLOGIES  # noqa: E402
 from coralmeter.parallel import run_tasks  # noqa: E402
 

@@ -2,7 +2,7 @@
 import pytest
 
 from coralmeter.cli import main
-from coralmeter.predict import parse_length_cm
+from coralmeter.units import parse_length_cm
 from coralmeter.errors import CoralmeterError
 
 

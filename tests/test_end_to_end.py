@@ -7,11 +7,12 @@ import pytest
 
 from coralmeter.cli import main
 from coralmeter.extract import extract_dataset
+from coralmeter.extract.base import PointCloud
 from coralmeter.generate import GenerateConfig, generate_dataset
 from coralmeter.io.dataset import Dataset
 from coralmeter.render import RenderConfig, render_dataset
 from coralmeter.train import preset
-from coralmeter.train.run import train
+from coralmeter.train import train
 
 SPLITS = ["train"] * 4 + ["val", "test"]
 
@@ -36,15 +37,21 @@ def test_pipeline_end_to_end(small_dataset, tmp_path, capsys):
     assert (tmp_path / "run" / "metrics.csv").is_file()
     assert (tmp_path / "run" / "predictions_val.csv").is_file()
     assert set(result.calibration) == {"volume", "surface_area"}
-    from coralmeter.extract.base import PointCloud
     from coralmeter.inference import load_model
 
-    # the descriptor groups the tiny preset reads were stored with each cloud
-    stored = PointCloud.load(Dataset(small_dataset).points_path("coral_000000", "depth")).meta["descriptors"]
-    assert set(stored) == {"local_shape", "silhouettes"}
+    # the descriptor groups the tiny preset reads are cached beside each cloud, not in it
+    dataset = Dataset(small_dataset)
+    cache = json.loads(dataset.descriptors_path("coral_000000", "depth").read_text())
+    assert set(cache) == {"global", "local_shape", "silhouettes"}
+    assert "descriptors" not in PointCloud.load(dataset.points_path("coral_000000", "depth")).meta
 
-    # trained on noisy depth clouds, so predict extracts with the same noise model
-    assert load_model(result.weights).trained_on["extractor_options"] == {"noise": True}
+    # the recipe says the clouds were noisy depth clouds of 8-view 64x48 renders; both files carry it
+    weights, checkpoint = load_model(result.weights), load_model(result.best_checkpoint)
+    assert weights.recipe == checkpoint.recipe
+    assert weights.recipe.extractor == "depth" and weights.recipe.extractor_options["noise"] is True
+    assert weights.recipe.render["views"] == 8 and weights.recipe.render["width"] == 64
+    assert weights.recipe.descriptors == {"global": 1, "local_shape": 2, "silhouettes": 1}
+    assert weights.calibrated and checkpoint.calibrated and weights.calibration == checkpoint.calibration
 
     assert main(["evaluate", "--dataset", str(small_dataset), "--checkpoint", str(result.weights),
                  "--out", str(tmp_path / "eval")]) == 0
@@ -60,7 +67,8 @@ def test_pipeline_end_to_end(small_dataset, tmp_path, capsys):
     assert main(["predict", str(scene), "--checkpoint", str(result.weights), "--json"]) == 0
     answer = json.loads(capsys.readouterr().out)
     assert set(answer) == {"volume", "volume_std", "surface_area", "surface_area_std", "units", "extractor",
-                           "n_points", "checkpoint"}
+                           "n_points", "checkpoint", "warnings"}
+    assert answer["warnings"] == []
     assert answer["units"] == "normalized" and answer["volume"] > 0 and answer["surface_area_std"] > 0
 
     assert main(["predict", str(scene), "--checkpoint", str(result.weights), "--json", "--max-dimension", "10cm"]) == 0

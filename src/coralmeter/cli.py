@@ -1,8 +1,12 @@
 """The ``coralmeter`` command line: one subcommand per stage, plus predict and demo.
 
-Every subcommand is a typed function; tyro turns its signature and docstring into the
-options and ``--help``. User errors print one line and exit with status 2 (``--debug`` shows
-the traceback).
+Each subcommand is built from the typed config of its stage (tyro reads the dataclass fields
+and their docstrings), so an option's default and help are the config's own and cannot
+drift: ``generate`` from :class:`~coralmeter.generate.GenerateConfig`, ``render`` from
+:class:`~coralmeter.render.RenderConfig`, ``extract`` from the chosen extractor's options
+dataclass, ``train`` from the chosen preset's :class:`~coralmeter.train.TrainConfig`. Choices
+of backends come from their registries. User errors print one line and exit with status 2
+(``--debug`` shows the traceback).
 """
 
 from __future__ import annotations
@@ -11,46 +15,45 @@ import json
 import logging
 import sys
 from pathlib import Path
-from typing import Annotated, Literal, Optional
+from typing import Annotated, Callable, Literal, Optional
 
 import tyro
 
 from coralmeter.errors import CoralmeterError
+from coralmeter.evaluate.metrics import MAGNITUDE_THRESHOLDS
+from coralmeter.extract import EXTRACTOR_OPTIONS, EXTRACTORS
+from coralmeter.generate import GenerateConfig
+from coralmeter.io.dataset import SPLITS
+from coralmeter.parallel import LAUNCHERS
+from coralmeter.render import RenderConfig
+from coralmeter.train.config import PRESETS, TrainConfig, preset
+from coralmeter.units import parse_length_cm
 
 Positional = tyro.conf.Positional
+Flat = tyro.conf.arg(name="")
+"""Puts a config's fields at the top level of a subcommand (``--count``, not ``--config.count``)."""
 log = logging.getLogger("coralmeter")
 
-Launcher = Literal["local", "slurm", "submitit-local"]
+Launcher = Literal[LAUNCHERS]
+ExtractorName = Literal[EXTRACTORS.names()]
+PresetName = Literal[PRESETS.names()]
 
 
-def generate(out: Path, count: int = 10, seed: int = 0, generator: str = "procedural",
-             morphologies: Optional[list[str]] = None, resolution: Optional[int] = None, workers: int = 1,
-             launcher: Launcher = "local") -> None:
+def generate(out: Path, config: Annotated[GenerateConfig, Flat] = GenerateConfig()) -> None:
     """Generate watertight synthetic corals, normalised to bbox max side = 1, with ground truth.
 
     Args:
         out: the dataset folder (created; an existing one is extended and resumed).
-        count: corals the dataset should hold.
-        seed: dataset seed; the same seed gives byte-identical meshes and corals.csv.
-        generator: backend: procedural (built in) or infinigen (needs Blender's bpy).
-        morphologies: growth forms to draw from (default: all of the generator's).
-        resolution: implicit-grid cells on the long side (default: the generator's).
-        workers: local worker processes.
-        launcher: local process pool, slurm (submitit) or submitit-local.
+        config: what to generate.
     """
-    from coralmeter.generate import GenerateConfig, generate_dataset
+    from coralmeter.generate import generate_dataset
 
-    options = dict(count=count, seed=seed, generator=generator, workers=workers, launcher=launcher)
-    if morphologies:
-        options["morphologies"] = list(morphologies)
-    if resolution:
-        options["resolution"] = resolution
-    records = generate_dataset(out, GenerateConfig(**options))
+    records = generate_dataset(out, config)
     print(f"{len(records)} corals in {out}")
 
 
 def import_mesh(files: Positional[list[Path]], dataset: Path, cap_base: bool = False,
-                split: Literal["train", "val", "test"] = "test") -> None:
+                split: Literal[SPLITS] = "test") -> None:
     """Add user meshes (scans, other generators) to a dataset, normalised, with ground truth.
 
     Args:
@@ -65,113 +68,81 @@ def import_mesh(files: Positional[list[Path]], dataset: Path, cap_base: bool = F
         print(f"{record.id}: volume {record.volume:.5g}, surface area {record.surface_area:.5g} (bbox max side = 1)")
 
 
-def render(dataset: Path, layout: Literal["ring", "section80", "sphere"] = "ring", views: Optional[int] = None,
-           width: int = 1024, height: int = 768, no_rgb: bool = False,
-           depth_backend: Literal["raycast", "vtk"] = "raycast", anti_aliasing: bool = True, seed: int = 0,
-           workers: int = 1, launcher: Launcher = "local") -> None:
-    """Render every coral of a dataset that has no scene yet (the paper's camera and lights).
+def render(dataset: Path, config: Annotated[RenderConfig, Flat] = RenderConfig(), workers: int = 1,
+           launcher: Launcher = "local") -> None:
+    """Render every coral of a dataset that has no scene yet (the paper's cameras and lights).
 
     Args:
         dataset: the dataset folder.
-        layout: ring (30 views around, the paper's multi-view), section80 (16 views in an 80°×80°
-            section, the paper's limited view) or sphere.
-        views: views per coral (default: the layout's).
-        width: image width, pixels.
-        height: image height, pixels.
-        no_rgb: write only masks, depth and cameras (fast; enough for the depth extractor).
-        depth_backend: masks and depth by exact ray casting (fast) or from VTK's z-buffer.
-        anti_aliasing: supersample the colour images (about 3x the colour cost).
-        seed: render seed, combined with each coral's own seed (cameras, lights).
+        config: how to render.
         workers: local worker processes.
         launcher: local process pool, slurm (submitit) or submitit-local.
     """
-    from coralmeter.render import RenderConfig, render_dataset
+    from coralmeter.render import render_dataset
 
-    options = dict(layout=layout, width=width, height=height, no_rgb=no_rgb, depth_backend=depth_backend,
-                   anti_aliasing=anti_aliasing, seed=seed)
-    if views:
-        options["views"] = views
-    done = render_dataset(dataset, RenderConfig(**options), workers=workers, launcher=launcher)
+    done = render_dataset(dataset, config.validate(), workers=workers, launcher=launcher)
     print(f"rendered {len(done)} corals in {dataset}")
 
 
-def extract(dataset: Path, extractor: str = "depth", workers: int = 1, launcher: Launcher = "local",
-            noise: bool = False, selection: Literal["all", "top25"] = "all", weights: Optional[Path] = None) -> None:
-    """Turn every rendered coral's scene into a point cloud with confidence (points/<extractor>.npz).
+def _extract_command(chosen: str) -> Callable[..., None]:
+    """``extract`` with the options of the extractor named on the command line (its defaults, its help)."""
+    options_class = EXTRACTOR_OPTIONS[chosen]
 
-    Args:
-        dataset: the dataset folder.
-        extractor: depth (fuse depth maps), carve (silhouettes only) or vggt (needs weights).
-        workers: local worker processes.
-        launcher: local process pool, slurm (submitit) or submitit-local.
-        noise: depth only: add the noise model that imitates learned point maps.
-        selection: keep all points or the top 25 % by confidence.
-        weights: vggt only: a local VGGT checkpoint.
-    """
-    from coralmeter.extract import extract_dataset
+    def extract(dataset: Path, options, extractor: ExtractorName = "depth", workers: int = 1,
+                launcher: Launcher = "local") -> None:
+        """Turn every rendered coral's scene into a point cloud with confidence (points/<extractor>.npz).
 
-    options = _extractor_options(extractor, noise, selection, weights)
-    counts = extract_dataset(dataset, extractor, workers=workers, launcher=launcher, options=options)
-    print(f"extracted {counts['written']} point clouds with {extractor} ({counts['skipped']} already there)")
+        The options below are the chosen extractor's: 'coralmeter extract --extractor carve --help'
+        lists carve's.
 
+        Args:
+            dataset: the dataset folder.
+            options: the extractor's options.
+            extractor: depth (fuse depth maps), carve (silhouettes only) or vggt (needs weights).
+            workers: local worker processes.
+            launcher: local process pool, slurm (submitit) or submitit-local.
+        """
+        from coralmeter.extract import extract_dataset
 
-def _extractor_options(extractor: str, noise: bool, selection: str, weights: Optional[Path]) -> dict:
-    options: dict = {"selection": selection}
-    if noise:
-        if extractor != "depth":
-            raise CoralmeterError("--noise applies to the depth extractor only")
-        options["noise"] = True
-    if weights is not None:
-        if extractor != "vggt":
-            raise CoralmeterError("--weights applies to the vggt extractor only")
-        options["weights"] = str(weights)
-    return options
+        counts = extract_dataset(dataset, extractor, workers=workers, launcher=launcher, options=options)
+        print(f"extracted {counts['written']} point clouds with {extractor} ({counts['skipped']} already there)")
+
+    extract.__annotations__ = {**extract.__annotations__, "dataset": Path,
+                               "options": Annotated[options_class, Flat], "extractor": ExtractorName,
+                               "workers": int, "launcher": Launcher, "return": None}
+    extract.__defaults__ = (options_class(), chosen, 1, "local")
+    return extract
 
 
-def train(dataset: Path, out: Path, preset: Literal["paper", "cpu", "tiny"] = "cpu", extractor: Optional[str] = None,
-          backbone: Optional[str] = None, shared_backbone: bool = False, n_points: Optional[int] = None,
-          batch_size: Optional[int] = None, max_epochs: Optional[int] = None, max_time_minutes: Optional[float] = None,
-          devices: int = 1, num_nodes: int = 1, strategy: str = "auto", accelerator: str = "auto",
-          seed: int = 0, resume: Optional[Path] = None, train_ids: Optional[Path] = None) -> None:
-    """Train the volume and area regressors (PyTorch Lightning); best checkpoint, calibrated σ, weights.pt.
+def _train_command(chosen: str) -> Callable[..., None]:
+    """``train`` with the values of the preset named on the command line as its defaults."""
 
-    Args:
-        dataset: a dataset folder with extracted point clouds.
-        out: the run folder.
-        preset: paper (40 000 points, batch 1, for a GPU), cpu (under an hour on 2 cores) or tiny (tests).
-        extractor: which clouds to learn from (default: the preset's, depth).
-        backbone: dgcnn, gcn, gin, sage, pointtransformer or pointmlp (default dgcnn).
-        shared_backbone: one backbone with two heads instead of two networks.
-        n_points: points per coral per step.
-        batch_size: corals per step.
-        max_epochs: upper bound on epochs.
-        max_time_minutes: stop after this wall time, keeping the best checkpoint.
-        devices: processes or GPUs; more than 1 trains with DDP.
-        num_nodes: machines for multi-node DDP.
-        strategy: Lightning strategy (ddp, ddp_spawn, ...).
-        accelerator: auto, cpu or gpu.
-        seed: seed of weights and point subsets.
-        resume: a checkpoint (.ckpt) to continue from.
-        train_ids: a text file of coral ids (one a line) to train on instead of the whole train split.
-    """
-    from coralmeter.train import preset as make_preset
-    from coralmeter.train import train as run_training
+    def train(dataset: Path, out: Path, config, resume: Optional[Path] = None,
+              train_ids: Optional[Path] = None) -> None:
+        """Train the volume and area regressors (PyTorch Lightning); best checkpoint, calibrated σ, weights.pt.
 
-    config = make_preset(preset)
-    for name, value in dict(extractor=extractor, batch_size=batch_size, max_epochs=max_epochs,
-                            max_time_minutes=max_time_minutes, seed=seed, strategy=strategy,
-                            accelerator=accelerator, devices=devices, num_nodes=num_nodes).items():
-        if value is not None:
-            setattr(config, name, value)
-    if backbone:
-        config.model.backbone = backbone
-    config.model.shared_backbone = shared_backbone or config.model.shared_backbone
-    if n_points:
-        config.sampling.n_points = n_points
-    ids = _read_ids(train_ids) if train_ids else None
-    result = run_training(dataset, out, config, resume=resume, train_ids=ids)
-    print(f"best checkpoint {result.best_checkpoint}\nweights {result.weights}\n"
-          f"σ calibration {json.dumps(result.calibration)}\n{result.seconds / 60:.1f} min")
+        The defaults below are the chosen preset's: 'coralmeter train --preset paper --help' lists
+        the paper's.
+
+        Args:
+            dataset: a dataset folder with extracted point clouds.
+            out: the run folder.
+            config: the training config.
+            resume: a checkpoint (.ckpt) to continue from.
+            train_ids: a text file of coral ids (one a line) to train on instead of the whole train split.
+        """
+        from coralmeter.train import train as run_training
+
+        ids = _read_ids(train_ids) if train_ids else None
+        result = run_training(dataset, out, config, resume=resume, train_ids=ids)
+        print(f"best checkpoint {result.best_checkpoint}\nweights {result.weights}\n"
+              f"σ calibration {json.dumps(result.calibration)}\n{result.seconds / 60:.1f} min")
+
+    train.__annotations__ = {**train.__annotations__, "dataset": Path, "out": Path,
+                             "config": Annotated[TrainConfig, tyro.conf.OmitArgPrefixes, Flat],
+                             "resume": Optional[Path], "train_ids": Optional[Path], "return": None}
+    train.__defaults__ = (preset(chosen), None, None)
+    return train
 
 
 def _read_ids(path: Path) -> list[str]:
@@ -181,8 +152,9 @@ def _read_ids(path: Path) -> list[str]:
 
 
 def evaluate(dataset: Path, out: Path, checkpoint: Optional[Path] = None,
-             split: Literal["test", "val", "train", "all"] = "test", extractor: Optional[str] = None,
-             volume_threshold: float = 0.02, area_threshold: float = 2.0, force: bool = False) -> None:
+             split: Literal[SPLITS + ("all",)] = "test", extractor: Optional[ExtractorName] = None,
+             volume_threshold: float = MAGNITUDE_THRESHOLDS["volume"],
+             area_threshold: float = MAGNITUDE_THRESHOLDS["surface_area"], force: bool = False) -> None:
     """Evaluate a model on a split: metrics.json, predictions.csv and plots.
 
     Args:
@@ -193,7 +165,7 @@ def evaluate(dataset: Path, out: Path, checkpoint: Optional[Path] = None,
         extractor: which clouds (default: the model's).
         volume_threshold: volume that splits the error histograms by magnitude.
         area_threshold: area that splits the error histograms by magnitude.
-        force: allow clouds of another extractor than the model's.
+        force: evaluate clouds made otherwise than the model's training clouds (with a warning).
     """
     from coralmeter.evaluate import evaluate as run_evaluation
 
@@ -206,11 +178,12 @@ def evaluate(dataset: Path, out: Path, checkpoint: Optional[Path] = None,
     print(f"written to {out}")
 
 
-def filter_corals(run: Path, dataset: Path, out: Path, share: float = 0.03, split: Literal["train", "val", "all"] = "train") -> None:
+def filter_corals(run: Path, dataset: Path, out: Path, share: float = 0.03,
+                  split: Literal["train", "val", "all"] = "train") -> None:
     """Flag the worst-predicted corals (the paper's dataset-filtering step) and write the kept ids.
 
     Args:
-        run: a finished training run folder (uses its best checkpoint).
+        run: a training run folder (its weights.pt, or checkpoints/best.ckpt if training stopped early).
         dataset: the dataset it was trained on.
         out: text file of the kept coral ids (for 'train --train-ids'); a .flagged.csv is written beside it.
         share: fraction flagged, by absolute or by relative error of either target.
@@ -222,23 +195,33 @@ def filter_corals(run: Path, dataset: Path, out: Path, share: float = 0.03, spli
     print(f"flagged {len(flagged)} corals, kept {len(kept)}; ids in {out}")
 
 
-def predict(scene: Positional[Path], checkpoint: Optional[Path] = None, extractor: Optional[str] = None,
+def _default_cache_dir() -> Path:
+    import os
+
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "coralmeter" / "descriptors"
+
+
+def predict(scene: Positional[Path], checkpoint: Optional[Path] = None, extractor: Optional[ExtractorName] = None,
             max_dimension: Optional[str] = None, json_output: Annotated[bool, tyro.conf.arg(name="json")] = False,
-            force: bool = False) -> None:
+            force: bool = False, cache: bool = True) -> None:
     """Predict the volume and surface area of one colony from its scene folder.
 
     Args:
         scene: a scene folder (transforms.json, images, masks, depth).
         checkpoint: a .ckpt or .pt (default: the shipped model).
-        extractor: point extractor (default: the one the model was trained on).
+        extractor: point extractor (default: the one the model was trained on, with its options).
         max_dimension: the colony's real largest extent, e.g. 12.5cm, for answers in cm³ / cm².
         json_output: print one JSON object instead of a table.
-        force: use an extractor the model was not trained on.
+        force: measure clouds made otherwise than the model's training clouds (with a warning).
+        cache: keep the scene's descriptors in $XDG_CACHE_HOME/coralmeter (or ~/.cache/coralmeter) for the next run.
     """
+    if max_dimension is not None:
+        parse_length_cm(max_dimension)  # refuse a bad length before the model loads
     from coralmeter.predict import format_table, predict_scene
 
     result, _ = predict_scene(scene, checkpoint=checkpoint, extractor=extractor, max_dimension=max_dimension,
-                              force=force)
+                              force=force, cache_dir=_default_cache_dir() if cache else None)
     print(json.dumps(result.to_dict()) if json_output else format_table(result))
 
 
@@ -260,17 +243,34 @@ def demo(out: Path = Path("demo_out"), count: int = 7, seed: int = 900_000, widt
     print(run_demo(out, count=count, seed=seed, width=width, height=height, views=views, workers=workers))
 
 
-COMMANDS = {
-    "generate": generate,
-    "import-mesh": import_mesh,
-    "render": render,
-    "extract": extract,
-    "train": train,
-    "evaluate": evaluate,
-    "filter": filter_corals,
-    "predict": predict,
-    "demo": demo,
-}
+def _option(args: list[str], name: str, default: str) -> str:
+    """The value of ``--name VALUE`` or ``--name=VALUE`` in ``args`` (the last one wins), else ``default``."""
+    value = default
+    for index, arg in enumerate(args):
+        if arg == name and index + 1 < len(args):
+            value = args[index + 1]
+        elif arg.startswith(name + "="):
+            value = arg.split("=", 1)[1]
+    return value
+
+
+def commands(args: list[str]) -> dict[str, Callable[..., None]]:
+    """The subcommands; ``extract`` and ``train`` take their options from the ``--extractor`` and
+    ``--preset`` given in ``args``."""
+    subcommand = args[0] if args else ""
+    extractor = _option(args, "--extractor", "depth") if subcommand == "extract" else "depth"
+    chosen_preset = _option(args, "--preset", "cpu") if subcommand == "train" else "cpu"
+    return {
+        "generate": generate,
+        "import-mesh": import_mesh,
+        "render": render,
+        "extract": _extract_command(EXTRACTORS.check(extractor)),
+        "train": _train_command(PRESETS.check(chosen_preset)),
+        "evaluate": evaluate,
+        "filter": filter_corals,
+        "predict": predict,
+        "demo": demo,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -281,7 +281,7 @@ def main(argv: list[str] | None = None) -> int:
         args.remove("--debug")
     logging.basicConfig(level=logging.DEBUG if debug else logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
-        tyro.extras.subcommand_cli_from_dict(COMMANDS, args=args, prog="coralmeter",
+        tyro.extras.subcommand_cli_from_dict(commands(args), args=args, prog="coralmeter",
                                              description="Coral volume and surface area from sparse multi-view images.")
     except CoralmeterError as error:
         if debug:

@@ -19,12 +19,14 @@ def run_demo(out: str | Path, count: int = 7, seed: int = 900_000, width: int = 
     Writes ``out/dataset`` (meshes, scenes, clouds), ``out/views.png`` (a contact sheet),
     ``out/predictions.png`` and ``out/predictions.csv``.
     """
+    from coralmeter.evaluate.metrics import MAGNITUDE_THRESHOLDS
     from coralmeter.evaluate.plots import plot_all
+    from coralmeter.evaluate.predictions import prediction_row, write_predictions
     from coralmeter.generate import GenerateConfig, generate_dataset
     from coralmeter.inference import load_model
-    from coralmeter.predict import parse_length_cm, predict_scene
+    from coralmeter.predict import predict_scene
+    from coralmeter.units import parse_length_cm
     from coralmeter.render import RenderConfig, contact_sheet, render_dataset
-    from coralmeter.train.run import write_predictions
 
     out = Path(out)
     started = time.perf_counter()
@@ -55,14 +57,7 @@ def run_demo(out: str | Path, count: int = 7, seed: int = 900_000, width: int = 
     for record in records:
         prediction, timing = predict_scene(dataset.scene_dir(record.id), model=model)
         predict_seconds.append(timing["extract_s"] + timing["predict_s"])
-        rows.append({
-            "id": record.id, "morphology": record.morphology,
-            "volume": record.volume, "volume_pred": prediction.volume, "volume_std": prediction.volume_std,
-            "surface_area": record.surface_area, "surface_area_pred": prediction.surface_area,
-            "surface_area_std": prediction.surface_area_std,
-            "volume_rel_error": abs(prediction.volume - record.volume) / record.volume,
-            "surface_area_rel_error": abs(prediction.surface_area - record.surface_area) / record.surface_area,
-        })
+        rows.append(prediction_row(record, prediction))
         lines.append(
             f"{record.id:12s} {record.morphology:12s} {record.volume:13.4f} "
             f"{prediction.volume:10.4f} ± {prediction.volume_std:7.4f}   {record.surface_area:11.3f} "
@@ -70,14 +65,14 @@ def run_demo(out: str | Path, count: int = 7, seed: int = 900_000, width: int = 
             f"{prediction.volume * length_cm**3:7.1f} cm³ {prediction.surface_area * length_cm**2:7.1f} cm²"
         )
     write_predictions(out / "predictions.csv", rows)
-    plot_all(rows, out, {"volume": 0.02, "surface_area": 2.0})
+    plot_all(rows, out, MAGNITUDE_THRESHOLDS)
     volume_mape = 100 * np.mean([r["volume_rel_error"] for r in rows])
     area_mape = 100 * np.mean([r["surface_area_rel_error"] for r in rows])
     lines += [
         "",
         f"MAPE over these {len(rows)} corals: volume {volume_mape:.1f} %, surface area {area_mape:.1f} %",
         f"model: {model.source} (trained on {model.trained_on.get('train_corals', '?')} corals, "
-        f"{model.config.extractor} clouds)",
+        f"{model.recipe.extractor} clouds)",
         f"time: generate {generated - started:.0f} s, render {rendered - generated:.0f} s, "
         f"extract + predict {np.mean(predict_seconds):.1f} s a coral; total {time.perf_counter() - started:.0f} s",
         f"figures: {out / 'views.png'}, {out / 'pred_vs_truth.png'}; table: {out / 'predictions.csv'}",

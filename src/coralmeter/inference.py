@@ -1,7 +1,15 @@
-"""Loading trained models and predicting volume and area, with calibrated uncertainty."""
+"""Model files and prediction: one loader for ``.pt`` weights and Lightning ``.ckpt`` files,
+the weights exporter, and the calibrated prediction of one cloud.
+
+Both file kinds carry the same record (:func:`model_record`): the model settings, the input
+recipe (:class:`coralmeter.recipe.InputRecipe`), the target prior, the σ calibration and what
+the model was trained on. Training code writes them; this module never imports it.
+"""
 
 from __future__ import annotations
 
+import dataclasses
+import logging
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -11,13 +19,22 @@ import numpy as np
 import torch
 
 from coralmeter.errors import CoralmeterError
+from coralmeter.extract import make_options
 from coralmeter.extract.base import PointCloud
+from coralmeter.inputs import TARGETS, cloud_to_input, model_points, symmetry_transform
+from coralmeter.io.atomic import atomic_path
 from coralmeter.io.scene import Scene
-from coralmeter.models.descriptors import model_descriptors
-from coralmeter.train.config import TrainConfig
-from coralmeter.train.data import TARGETS, cloud_to_input, normalise_confidence, select_points, symmetry_transform
+from coralmeter.models.descriptors import DescriptorCache, descriptor_groups, model_descriptors
+from coralmeter.models.settings import ModelSettings
+from coralmeter.recipe import InputRecipe
 
-WEIGHTS_FORMAT = "coralmeter-weights/1"
+log = logging.getLogger(__name__)
+
+WEIGHTS_FORMAT = "coralmeter-weights/2"
+"""Format of a weights-only file; the record sits at its top level."""
+CHECKPOINT_KEY = "coralmeter"
+"""Key of the record inside a Lightning checkpoint."""
+_LEGACY_WEIGHTS_FORMAT = "coralmeter-weights/1"
 DEFAULT_WEIGHTS = "default.pt"
 
 
@@ -28,65 +45,121 @@ def default_checkpoint() -> Path:
 
 @dataclass
 class LoadedModel:
-    """A network ready for inference, with what it was trained on.
+    """A network ready for inference, with what it reads and what it was trained on.
 
     Attributes:
         network: the regressor, in eval mode.
-        config: the training config (extractor, point sampling, ...).
+        settings: its model settings (backbone, size, descriptor groups).
+        recipe: what its inputs must be made like.
         calibration: per-target factor applied to the predicted standard deviation.
+        calibrated: whether ``calibration`` was fitted (False: the factors are 1).
         source: the checkpoint path.
         trained_on: a description of the training data.
+        train_config: the resolved training config, as a dict.
     """
 
     network: torch.nn.Module
-    config: TrainConfig
+    settings: ModelSettings
+    recipe: InputRecipe
     calibration: dict[str, float] = field(default_factory=lambda: {t: 1.0 for t in TARGETS})
+    calibrated: bool = False
     source: str = ""
     trained_on: dict[str, Any] = field(default_factory=dict)
+    train_config: dict[str, Any] = field(default_factory=dict)
+
+
+def model_record(settings: ModelSettings, recipe: InputRecipe, target_prior: dict[str, float],
+                 calibration: dict[str, float] | None = None, trained_on: dict[str, Any] | None = None,
+                 train_config: dict[str, Any] | None = None) -> dict[str, Any]:
+    """What every model file carries beside the weights (``calibration`` None = not yet fitted)."""
+    return {"model": dataclasses.asdict(settings), "recipe": recipe.to_dict(), "target_prior": dict(target_prior),
+            "calibration": None if calibration is None else dict(calibration),
+            "trained_on": dict(trained_on or {}), "train_config": dict(train_config or {})}
+
+
+def _legacy_record(data: dict[str, Any]) -> dict[str, Any]:
+    """The record of a 0.3 weights file, whose config and ``trained_on`` hold the recipe's parts."""
+    config, trained_on = data["config"], data.get("trained_on", {})
+    settings = ModelSettings.from_dict(config["model"])
+    extractor = config.get("extractor", "depth")
+    options = dataclasses.asdict(make_options(extractor, trained_on.get("extractor_options", {})))
+    sampling = config.get("sampling", {})
+    recipe = InputRecipe(extractor=extractor, extractor_options=options, n_points=int(sampling.get("n_points", 1024)),
+                         use_confidence=bool(sampling.get("use_confidence", True)),
+                         descriptors=descriptor_groups(settings), capture="rendered")
+    return model_record(settings, recipe, data["target_prior"], data.get("calibration"), trained_on, config)
+
+
+def _read(path: Path) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
+    """(record, state dict) of a weights file or a Lightning checkpoint."""
+    not_ours = f"{path} is not a coralmeter checkpoint: pass a .pt or .ckpt from 'coralmeter train'"
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as error:  # torch raises many types for a corrupt or truncated file
+        raise CoralmeterError(f"{not_ours} (it cannot be read: {type(error).__name__})") from error
+    if not isinstance(data, dict):
+        raise CoralmeterError(not_ours)
+    if data.get("format") == WEIGHTS_FORMAT:
+        return data, data["state_dict"]
+    if data.get("format") == _LEGACY_WEIGHTS_FORMAT:
+        return _legacy_record(data), data["state_dict"]
+    if isinstance(data.get(CHECKPOINT_KEY), dict) and "state_dict" in data:
+        state = {k.removeprefix("model."): v for k, v in data["state_dict"].items() if k.startswith("model.")}
+        return data[CHECKPOINT_KEY], state
+    if "state_dict" in data and "hyper_parameters" in data:
+        raise CoralmeterError(f"{path} is a Lightning checkpoint without coralmeter's input recipe (written before "
+                              "coralmeter 0.4): use the run's weights.pt, or retrain")
+    raise CoralmeterError(not_ours)
 
 
 def load_model(path: str | Path | None = None) -> LoadedModel:
-    """Load a Lightning checkpoint (``.ckpt``) or exported weights (``.pt``); None = shipped model."""
-    from coralmeter.train.module import build_regressor
+    """Load exported weights (``.pt``) or a Lightning checkpoint (``.ckpt``); None = the shipped model.
 
+    Raises:
+        CoralmeterError: for a missing, corrupt or foreign file, a recipe this version cannot
+            honour (descriptor groups of another version), or weights of another architecture.
+    """
     path = Path(path) if path is not None else default_checkpoint()
     if not path.is_file():
         hint = "reinstall coralmeter" if path == default_checkpoint() else "train one with 'coralmeter train' or omit --checkpoint"
         raise CoralmeterError(f"checkpoint {path} does not exist: {hint}")
+    record, state = _read(path)
     try:
-        data = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as error:  # torch raises many types for a corrupt file
-        raise CoralmeterError(f"{path} is not a coralmeter checkpoint ({type(error).__name__}): pass a .ckpt or .pt from 'coralmeter train'")
-    if isinstance(data, dict) and data.get("format") == WEIGHTS_FORMAT:
-        config = TrainConfig.from_dict(data["config"])
-        state, prior = data["state_dict"], data["target_prior"]
-        calibration, trained_on = data.get("calibration", {}), data.get("trained_on", {})
-    elif isinstance(data, dict) and "state_dict" in data and "hyper_parameters" in data:
-        config = TrainConfig.from_dict(data["hyper_parameters"]["config"])
-        prior = data["hyper_parameters"]["target_prior"]
-        state = {k.removeprefix("model."): v for k, v in data["state_dict"].items() if k.startswith("model.")}
-        calibration, trained_on = data.get("coralmeter_calibration", {}), data.get("coralmeter_trained_on", {})
-    else:
-        raise CoralmeterError(f"{path} is not a coralmeter checkpoint: pass a .ckpt or .pt from 'coralmeter train'")
-    network = build_regressor(config.model)
+        settings = ModelSettings.from_dict(record["model"])
+        recipe = InputRecipe.from_dict(record["recipe"])
+        prior = record["target_prior"]
+    except (KeyError, TypeError) as error:
+        raise CoralmeterError(f"{path} has an incomplete coralmeter record ({error}): re-export it with 'coralmeter train'") from error
+    current = descriptor_groups(settings)
+    if recipe.descriptors != current:
+        raise CoralmeterError(f"{path} reads descriptor groups {recipe.descriptors}, but this coralmeter computes "
+                              f"{current}: retrain the model with this version")
+    from coralmeter.models.regressor import build_regressor
+
+    network = build_regressor(settings)
     network.set_target_prior(**prior)
-    network.load_state_dict(state)
+    try:
+        network.load_state_dict(state)
+    except RuntimeError as error:
+        raise CoralmeterError(f"{path}: its weights do not fit the architecture it records "
+                              f"({str(error).splitlines()[0]}): the file is damaged or was edited") from error
     network.eval()
-    full_calibration = {t: float(calibration.get(t, 1.0)) for t in TARGETS}
-    return LoadedModel(network=network, config=config, calibration=full_calibration, source=str(path), trained_on=trained_on)
+    calibration = record.get("calibration")
+    if calibration is None:
+        log.warning("%s has no σ calibration (training did not finish): σ is the network's own", path)
+    return LoadedModel(network=network, settings=settings, recipe=recipe,
+                       calibration={t: float((calibration or {}).get(t, 1.0)) for t in TARGETS},
+                       calibrated=calibration is not None, source=str(path),
+                       trained_on=dict(record.get("trained_on", {})), train_config=dict(record.get("train_config", {})))
 
 
-def export_weights(model: LoadedModel, path: str | Path, trained_on: dict[str, Any] | None = None) -> None:
-    """Write a weights-only file (a few MB) that ``load_model`` reads."""
-    from coralmeter.io.atomic import atomic_path
-
+def export_weights(model: LoadedModel, path: str | Path) -> None:
+    """Write a weights-only file (a few MB) that ``load_model`` reads, atomically."""
     payload = {
         "format": WEIGHTS_FORMAT,
-        "config": model.config.to_dict(),
-        "state_dict": {k: v for k, v in model.network.state_dict().items()},
-        "target_prior": model.network.target_prior(),
-        "calibration": model.calibration,
-        "trained_on": trained_on if trained_on is not None else model.trained_on,
+        **model_record(model.settings, model.recipe, model.network.target_prior(),
+                       model.calibration if model.calibrated else None, model.trained_on, model.train_config),
+        "state_dict": dict(model.network.state_dict()),
     }
     with atomic_path(path) as tmp:
         torch.save(payload, tmp)
@@ -105,32 +178,38 @@ class Prediction:
 
 @torch.no_grad()
 def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: int = 0,
-                  calibrated: bool = True, scene: Scene | str | Path | None = None) -> Prediction:
+                  calibrated: bool = True, scene: Scene | str | Path | None = None,
+                  cache: DescriptorCache | None = None) -> Prediction:
     """Predict one coral, averaging ``passes`` random point subsets and symmetries.
 
-    ``scene`` (the scene the cloud came from) is needed by models that read silhouettes.
+    Args:
+        model: a loaded model.
+        cloud: the coral's cloud, made as the model's recipe says.
+        passes: forward passes (each a random subset of the points and one of the 8 symmetries).
+        seed: seed of the subsets.
+        calibrated: scale σ by the model's calibration factors.
+        scene: the scene the cloud came from (needed by models that read silhouettes).
+        cache: where the cloud's descriptors are kept (None: computed afresh).
 
     The spread of the passes adds to the network's own variance, then the calibration factor
     (fit on the validation split) scales the standard deviation.
     """
-    sampling = model.config.sampling
-    points, confidence = select_points(cloud, sampling.selection)
-    confidence = normalise_confidence(confidence)
+    points, confidence = model_points(cloud)
     rng = np.random.default_rng(seed)
+    recipe = model.recipe
     batch = np.stack([
-        symmetry_transform(cloud_to_input(points, confidence, sampling.n_points, rng, sampling.use_confidence), code % 8)
+        symmetry_transform(cloud_to_input(points, confidence, recipe.n_points, rng, recipe.use_confidence), code % 8)
         for code in range(passes)
     ])
-    descriptors = model_descriptors(model.config.model, points, cloud, scene)
+    descriptors = model_descriptors(model.settings, cloud, scene, cache)
     if descriptors is not None:
         descriptors = torch.from_numpy(np.repeat(descriptors[None], passes, axis=0))
     outputs = model.network(torch.from_numpy(batch), descriptors)
     values: dict[str, float] = {}
     for target in TARGETS:
         mu, log_var = (t.double().numpy() for t in outputs[target])
-        mean = float(mu.mean())
         variance = float(np.exp(log_var).mean() + mu.var())
         factor = model.calibration[target] if calibrated else 1.0
-        values[target] = mean
+        values[target] = float(mu.mean())
         values[f"{target}_std"] = float(np.sqrt(variance)) * factor
     return Prediction(n_points=len(cloud), **values)

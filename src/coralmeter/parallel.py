@@ -5,11 +5,11 @@ from __future__ import annotations
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
-from typing import Any, Callable, Iterable, Sequence
+from typing import Any, Callable, Sequence
 
 from tqdm.auto import tqdm
 
-from coralmeter.errors import CoralmeterError, MissingExtraError
+from coralmeter.errors import CoralmeterError
 
 LAUNCHERS = ("local", "slurm", "submitit-local")
 
@@ -72,10 +72,7 @@ def _single_thread() -> None:
 
 
 def _run_submitit(function, items, launcher, description, log_dir, slurm, progress) -> list[Any]:
-    try:
-        import submitit
-    except ImportError as error:
-        raise MissingExtraError("submitit", "slurm", "cluster launchers") from error
+    import submitit
     folder = Path(log_dir or "submitit_logs")
     if launcher == "slurm":
         executor = submitit.AutoExecutor(folder=folder, cluster="slurm")
@@ -87,9 +84,3 @@ def _run_submitit(function, items, launcher, description, log_dir, slurm, progre
     for job in tqdm(jobs, desc=description, disable=not progress, unit="coral"):
         results.append(job.result())
     return results
-
-
-def chunked(items: Iterable[Any], size: int) -> list[list[Any]]:
-    """Split ``items`` into lists of at most ``size``."""
-    items = list(items)
-    return [items[start : start + size] for start in range(0, len(items), size)]

@@ -2,32 +2,19 @@
 
 from __future__ import annotations
 
-import re
+import hashlib
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from coralmeter.errors import CoralmeterError
 from coralmeter.inference import LoadedModel, load_model, predict_cloud
-
-_UNITS_CM = {"mm": 0.1, "cm": 1.0, "m": 100.0, "in": 2.54}
-
-
-def parse_length_cm(text: str) -> float:
-    """'12.5cm', '125 mm', '0.125m', '5in' or a bare number (cm) -> centimetres."""
-    match = re.fullmatch(r"\s*([0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*([a-zA-Z]*)\s*", str(text))
-    unit = match.group(2).lower() if match else ""
-    if not match or (unit and unit not in _UNITS_CM):
-        raise CoralmeterError(f"cannot read the length {text!r}: write a number with mm, cm, m or in, e.g. 12.5cm")
-    value = float(match.group(1)) * _UNITS_CM.get(unit, 1.0)
-    if value <= 0:
-        raise CoralmeterError(f"--max-dimension must be positive, got {text!r}")
-    return value
-
+from coralmeter.models.descriptors import DescriptorCache
+from coralmeter.units import parse_length_cm
 
 @dataclass
 class ScenePrediction:
-    """The JSON contract of ``coralmeter predict --json`` (DESIGN.md)."""
+    """The JSON contract of ``coralmeter predict --json`` (README, "Data formats")."""
 
     volume: float
     volume_std: float
@@ -37,43 +24,76 @@ class ScenePrediction:
     extractor: str
     n_points: int
     checkpoint: str
+    warnings: list[dict[str, str]] = field(default_factory=list)
+    """``{"code", "message"}`` for each reason to doubt the numbers; empty when there is none."""
 
     def to_dict(self) -> dict:
         return asdict(self)
 
 
+def _cache_for(cache_dir: str | Path | None, scene: Path, extractor: str) -> DescriptorCache:
+    if cache_dir is None:
+        return DescriptorCache(None)
+    name = hashlib.sha256(f"{scene.resolve()}|{extractor}".encode()).hexdigest()[:24]
+    return DescriptorCache(Path(cache_dir) / f"{name}.json")
+
+
 def predict_scene(scene: str | Path, checkpoint: str | Path | None = None, extractor: str | None = None,
                   max_dimension: str | float | None = None, force: bool = False,
-                  model: LoadedModel | None = None, extractor_options: dict | None = None) -> tuple[ScenePrediction, dict]:
+                  model: LoadedModel | None = None, extractor_options: dict | None = None,
+                  cache_dir: str | Path | None = None) -> tuple[ScenePrediction, dict]:
     """Extract a cloud from ``scene`` and predict; absolute units when a scale is known.
 
     The scale comes from ``max_dimension`` (the colony's real largest extent) or, failing
     that, from a metric scene (``"scale": {"unit_cm": ...}`` in transforms.json). The
-    extractor runs with the settings the model was trained on (e.g. the depth noise model),
-    which ``extractor_options`` can override.
+    extractor runs with every option of the model's input recipe (e.g. the depth noise model),
+    which ``extractor_options`` can override; the cloud is then checked against the recipe.
+    The arguments and the scene are checked before the model is loaded.
+
+    Args:
+        cache_dir: where descriptor values are kept between runs (None: not kept).
 
     Returns:
         The prediction and timing details (seconds per stage).
+
+    Raises:
+        CoralmeterError: for a bad scene, length or extractor, or an input that differs from
+            the model's recipe (another extractor or options) without ``force``.
     """
-    from coralmeter.extract import extract_scene
+    from coralmeter.extract import EXTRACTORS, extract_scene
     from coralmeter.io.scene import load_scene
 
+    length_cm = parse_length_cm(max_dimension) if max_dimension is not None else None
+    if extractor is not None:
+        EXTRACTORS.check(extractor)
     scene_info = load_scene(scene)
     model = model or load_model(checkpoint)
-    trained_on = model.config.extractor
-    extractor = extractor or trained_on
-    if extractor != trained_on and not force:
-        raise CoralmeterError(
-            f"this model was trained on {trained_on!r} clouds; {extractor!r} clouds would give wrong numbers: "
-            f"use --extractor {trained_on}, a checkpoint trained on {extractor}, or --force"
-        )
-    length_cm = parse_length_cm(max_dimension) if max_dimension is not None else None
+    recipe = model.recipe
+    extractor = extractor or recipe.extractor
+    warnings = []
+    if extractor != recipe.extractor:
+        if not force:
+            raise CoralmeterError(
+                f"this model was trained on {recipe.extractor!r} clouds; {extractor!r} clouds would give wrong numbers: "
+                f"use --extractor {recipe.extractor}, a checkpoint trained on {extractor}, or --force")
+        warnings.append(_warning("extractor_forced", f"the model was trained on {recipe.extractor!r} clouds, "
+                                                     f"not {extractor!r}: expect biased numbers"))
     started = time.perf_counter()
-    options = dict(model.trained_on.get("extractor_options", {})) if extractor == trained_on else {}
+    options = dict(recipe.extractor_options) if extractor == recipe.extractor else {}
     options.update(extractor_options or {})
     cloud = extract_scene(scene, extractor, **options)
     extracted = time.perf_counter()
-    normalised = predict_cloud(model, cloud, scene=scene_info)
+    if extractor == recipe.extractor:
+        differences = recipe.check_cloud(cloud, f"the cloud of {scene}", force=force)
+        if differences:
+            warnings.append(_warning("recipe_mismatch", "the cloud differs from the training clouds: " + "; ".join(differences)))
+    differences = recipe.scene_differences(scene_info)
+    if differences:
+        warnings.append(_warning("capture_differs", "the scene was captured otherwise than the training scenes: "
+                                 + "; ".join(differences)))
+    if not model.calibrated:
+        warnings.append(_warning("sigma_uncalibrated", "the checkpoint has no σ calibration: σ is the network's own"))
+    normalised = predict_cloud(model, cloud, scene=scene_info, cache=_cache_for(cache_dir, Path(scene), extractor))
     predicted = time.perf_counter()
     if length_cm is None and scene_info.unit_cm is not None:
         length_cm = cloud.scale * scene_info.unit_cm
@@ -84,9 +104,13 @@ def predict_scene(scene: str | Path, checkpoint: str | Path | None = None, extra
         surface_area=normalised.surface_area * factor_area,
         surface_area_std=normalised.surface_area_std * factor_area,
         units="cm" if length_cm else "normalized", extractor=extractor, n_points=len(cloud),
-        checkpoint=model.source,
+        checkpoint=model.source, warnings=warnings,
     )
     return result, {"extract_s": extracted - started, "predict_s": predicted - extracted, "length_cm": length_cm}
+
+
+def _warning(code: str, message: str) -> dict[str, str]:
+    return {"code": code, "message": message}
 
 
 def format_table(prediction: ScenePrediction) -> str:
@@ -99,4 +123,5 @@ def format_table(prediction: ScenePrediction) -> str:
     ]
     if prediction.units != "cm":
         lines.append("pass --max-dimension (e.g. 12.5cm), the colony's largest extent, for cm³ and cm²")
+    lines += [f"warning ({w['code']}): {w['message']}" for w in prediction.warnings]
     return "\n".join(lines)

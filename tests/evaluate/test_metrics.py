@@ -3,7 +3,7 @@ import pytest
 
 from coralmeter.evaluate.metrics import regression_metrics
 from coralmeter.train.filter import flag_worst
-from coralmeter.train.run import calibration_factors
+from coralmeter.evaluate.predictions import calibration_factors
 
 
 def test_metrics_by_hand():

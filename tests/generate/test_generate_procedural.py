@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from coralmeter.errors import CoralmeterError, MissingExtraError
+from coralmeter.errors import CoralmeterError
 from coralmeter.generate import GENERATORS, GenerateConfig, generate_coral, scanline_estimates
 from coralmeter.generate.procedural import MORPHOLOGIES
 
@@ -97,11 +97,5 @@ def test_unknown_generator_is_a_user_error():
         generate_coral(0, "fan", generator="blender")
 
 
-def test_infinigen_without_blender_names_the_extra():
-    try:
-        import bpy  # noqa: F401
-    except ImportError:
-        with pytest.raises(MissingExtraError, match=r'pip install "coralmeter\[infinigen\]"'):
-            generate_coral(0, "infinigen", generator="infinigen")
-    else:
-        pytest.skip("bpy is installed")
+def test_only_working_generators_are_offered():
+    assert GENERATORS.names() == ("procedural",)

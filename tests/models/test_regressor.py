@@ -4,6 +4,8 @@ from types import SimpleNamespace
 import pytest
 import torch
 
+from coralmeter.errors import CoralmeterError
+
 from coralmeter.models.dgcnn import DGCNNConfig
 from coralmeter.models.regressor import CoralRegressor, build_regressor, soft_clamp
 
@@ -57,7 +59,7 @@ def test_soft_clamp_bounds_and_identity_inside():
 def test_prior_must_be_positive_and_backbone_known():
     with pytest.raises(ValueError, match="volume prior must be a positive number"):
         CoralRegressor("dgcnn", SMALL).set_target_prior(volume=0.0, surface_area=1.0)
-    with pytest.raises(ValueError, match="unknown backbone 'resnet'"):
+    with pytest.raises(CoralmeterError, match="unknown backbone 'resnet': choose one of dgcnn"):
         CoralRegressor("resnet")
 
 

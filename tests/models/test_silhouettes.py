@@ -1,3 +1,4 @@
+import dataclasses
 import json
 
 import numpy as np
@@ -7,11 +8,12 @@ import trimesh
 from coralmeter.errors import CoralmeterError
 from coralmeter.extract import extract_scene
 from coralmeter.extract.base import PointCloud
-from coralmeter.models.descriptors import (META_KEY, N_DESCRIPTORS, N_LOCAL, cached_descriptor, descriptor_count,
+from coralmeter.models import descriptors
+from coralmeter.models.descriptors import (N_DESCRIPTORS, N_LOCAL, DescriptorCache, descriptor_count, descriptor_key,
                                            local_shape_descriptors, model_descriptors)
+from coralmeter.models.settings import ModelSettings
 from coralmeter.models.silhouettes import N_SILHOUETTE, silhouette_descriptors, view_statistics
 from coralmeter.render import RenderConfig, render_scene
-from coralmeter.train.config import ModelSettings
 
 RIDGE_MEDIAN = 3 + 2  # index of the 50th percentile among a view's statistics
 MEAN_RIDGE_MEDIAN = 7 + 2  # index of the views' mean ridge median among the descriptors
@@ -80,26 +82,63 @@ def test_silhouettes_need_masks(tubes, tmp_path):
         silhouette_descriptors(tmp_path, cloud)
 
 
-def test_descriptor_cache_computes_once_per_version():
-    cloud = PointCloud(points=np.zeros((3, 3)), confidence=np.ones(3), centre=np.zeros(3), scale=1.0)
-    first = cached_descriptor(cloud, "group", 1, 2, lambda: np.array([1.0, 2.0]))
+def test_descriptor_cache_reuses_values_only_for_the_same_cloud_scene_and_version(tubes, tmp_path, monkeypatch):
+    scene_dir, cloud = tubes["thin"]
+    settings = ModelSettings(local_shape=True, silhouettes=True)
+    path = tmp_path / "cache.json"
+    points_before = cloud.points.copy()
+    first = model_descriptors(settings, cloud, scene_dir, DescriptorCache(path))
+    stored = json.loads(path.read_text())
+    assert set(stored) == {"local_shape", "silhouettes"}
+    np.testing.assert_array_equal(cloud.points, points_before)  # the cloud itself is not touched
 
-    def fail():
+    def fail(*args):
         raise AssertionError("recomputed")
 
-    np.testing.assert_array_equal(cached_descriptor(cloud, "group", 1, 2, fail), first)
-    assert cached_descriptor(cloud, "group", 2, 2, lambda: np.array([3.0, 4.0])).tolist() == [3.0, 4.0]
-    assert cloud.meta[META_KEY]["group"] == {"version": 2, "values": [3.0, 4.0]}
+    groups = {name: dataclasses.replace(group, compute=fail) for name, group in descriptors.GROUPS.items()}
+    monkeypatch.setattr(descriptors, "GROUPS", groups)
+    np.testing.assert_array_equal(model_descriptors(settings, cloud, scene_dir, DescriptorCache(path)), first)
+
+    moved = PointCloud(cloud.points + 1e-3, cloud.confidence, cloud.centre, cloud.scale, cloud.meta)
+    with pytest.raises(AssertionError, match="recomputed"):
+        model_descriptors(ModelSettings(local_shape=True), moved, scene_dir, DescriptorCache(path))
+    newer = {**groups, "local_shape": dataclasses.replace(groups["local_shape"], version=99)}
+    monkeypatch.setattr(descriptors, "GROUPS", newer)
+    with pytest.raises(AssertionError, match="recomputed"):
+        model_descriptors(ModelSettings(local_shape=True), cloud, scene_dir, DescriptorCache(path))
+
+
+def test_descriptor_key_follows_the_masks_for_silhouettes_only(tubes, tmp_path):
+    import shutil
+
+    scene_dir, cloud = tubes["thin"]
+    copy = tmp_path / "scene"
+    shutil.copytree(scene_dir, copy)
+    assert descriptor_key("silhouettes", cloud, copy) == descriptor_key("silhouettes", cloud, scene_dir)
+    mask = sorted((copy / "masks").glob("*.png"))[0]
+    from PIL import Image
+
+    Image.fromarray(np.zeros_like(np.asarray(Image.open(mask)))).save(mask)
+    assert descriptor_key("silhouettes", cloud, copy) != descriptor_key("silhouettes", cloud, scene_dir)
+    assert descriptor_key("local_shape", cloud, copy) == descriptor_key("local_shape", cloud, scene_dir)
+
+
+def test_a_damaged_cache_file_is_recomputed(tubes, tmp_path):
+    scene_dir, cloud = tubes["thin"]
+    path = tmp_path / "cache.json"
+    path.write_text("{not json")
+    values = model_descriptors(ModelSettings(local_shape=True), cloud, scene_dir, DescriptorCache(path))
+    assert values.shape == (N_LOCAL,) and "local_shape" in json.loads(path.read_text())
 
 
 def test_model_descriptors_assemble_the_groups_asked_for(tubes):
     scene_dir, cloud = tubes["thin"]
     settings = ModelSettings(descriptors=True, local_shape=True, silhouettes=True)
-    values = model_descriptors(settings, cloud.normalized(), cloud, scene_dir)
+    values = model_descriptors(settings, cloud, scene_dir)
     assert values.shape == (descriptor_count(settings),) == (N_DESCRIPTORS + N_LOCAL + N_SILHOUETTE,)
-    assert model_descriptors(ModelSettings(), cloud.normalized(), cloud, scene_dir) is None
+    assert model_descriptors(ModelSettings(), cloud, scene_dir) is None
     with pytest.raises(CoralmeterError, match="scene"):
-        model_descriptors(ModelSettings(silhouettes=True), cloud.normalized(), cloud)
+        model_descriptors(ModelSettings(silhouettes=True), cloud)
 
 
 def _plates(gap: float, count: int, seed: int = 0) -> np.ndarray:

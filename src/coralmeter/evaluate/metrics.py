@@ -1,10 +1,13 @@
-"""Regression metrics as in DESIGN.md (MAPE in percent) plus IQR and σ coverage."""
+"""Regression metrics as in the README's data formats (MAPE in percent) plus IQR and σ coverage."""
 
 from __future__ import annotations
 
 import numpy as np
 
-Z_90 = 1.6448536269514722
+from coralmeter.inputs import Z_90
+
+MAGNITUDE_THRESHOLDS = {"volume": 0.02, "surface_area": 2.0}
+"""Ground-truth magnitudes that split the error histograms (the paper's supplement's)."""
 
 
 def regression_metrics(truth: np.ndarray, predicted: np.ndarray, std: np.ndarray | None = None) -> dict[str, float]:

@@ -18,6 +18,7 @@ LABELS = {"volume": "volume", "surface_area": "surface area"}
 COLOURS = {"volume": "tab:orange", "surface_area": "tab:blue"}
 
 
+
 def _save(figure: plt.Figure, path: Path) -> None:
     with atomic_path(path) as tmp:
         figure.savefig(tmp, dpi=110, format="png")

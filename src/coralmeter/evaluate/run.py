@@ -2,38 +2,19 @@
 
 from __future__ import annotations
 
-import logging
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from coralmeter.errors import CoralmeterError
-from coralmeter.evaluate.metrics import regression_metrics
+from coralmeter.evaluate.metrics import MAGNITUDE_THRESHOLDS, regression_metrics
 from coralmeter.evaluate.plots import plot_all
+from coralmeter.evaluate.predictions import predict_split, write_predictions
 from coralmeter.inference import load_model
+from coralmeter.inputs import TARGETS
 from coralmeter.io.atomic import write_json
-from coralmeter.train.data import TARGETS
-from coralmeter.train.run import predict_split, repeatable_options, write_predictions
-
-log = logging.getLogger(__name__)
-
-
-def _warn_on_setting_mismatch(model, dataset_root, split: str, extractor: str) -> None:
-    """Warn when the clouds were extracted with other settings (noise) than the model's training clouds."""
-    from coralmeter.extract.base import PointCloud
-    from coralmeter.io.dataset import Dataset
-
-    dataset = Dataset(dataset_root)
-    expected = bool(model.trained_on.get("extractor_options", {}).get("noise", False))
-    for record in dataset.records(split):
-        path = dataset.points_path(record.id, extractor)
-        if path.is_file():
-            found = bool(repeatable_options(PointCloud.load(path)).get("noise", False))
-            if found != expected:
-                log.warning("the model was trained on %s clouds but %s's are %s: expect biased numbers",
-                            "noisy" if expected else "clean", dataset_root, "noisy" if found else "clean")
-            return
+from coralmeter.io.dataset import Dataset
 
 
 def evaluate(dataset_root: str | Path, out: str | Path, checkpoint: str | Path | None = None, split: str = "test",
@@ -41,23 +22,27 @@ def evaluate(dataset_root: str | Path, out: str | Path, checkpoint: str | Path |
              force: bool = False, progress: bool = True) -> dict[str, Any]:
     """Evaluate a checkpoint (default: the shipped model) on a split; return the metrics dict.
 
-    Args:
-        thresholds: ground-truth magnitudes that split the error histograms (the paper's
-            supplement uses 0.02 for volume and 2 for area).
-        force: evaluate on another extractor's clouds than the model was trained on.
-    """
-    from coralmeter.io.dataset import Dataset
+    Every cloud is checked against the model's input recipe first.
 
+    Args:
+        thresholds: ground-truth magnitudes that split the error histograms (default
+            :data:`~coralmeter.evaluate.plots.MAGNITUDE_THRESHOLDS`, the paper's supplement's).
+        force: evaluate clouds made otherwise than the model's training clouds (another
+            extractor or other options), with a warning.
+
+    Raises:
+        CoralmeterError: for a missing dataset or checkpoint, clouds that differ from the
+            recipe (without ``force``), or a split without clouds.
+    """
     Dataset(dataset_root).require()
     model = load_model(checkpoint)
-    extractor = extractor or model.config.extractor
-    if extractor != model.config.extractor and not force:
+    extractor = extractor or model.recipe.extractor
+    if extractor != model.recipe.extractor and not force:
         raise CoralmeterError(
-            f"the model was trained on {model.config.extractor!r} clouds, not {extractor!r}: "
+            f"the model was trained on {model.recipe.extractor!r} clouds, not {extractor!r}: "
             f"pass --force to evaluate anyway"
         )
-    _warn_on_setting_mismatch(model, dataset_root, split, extractor)
-    rows = predict_split(model, dataset_root, split, extractor=extractor, progress=progress)
+    rows = predict_split(model, dataset_root, split, extractor=extractor, force=force, progress=progress)
     if not rows:
         raise CoralmeterError(f"no {split} corals in {dataset_root} have {extractor} points: run 'coralmeter extract' first")
     out = Path(out)
@@ -71,5 +56,5 @@ def evaluate(dataset_root: str | Path, out: str | Path, checkpoint: str | Path |
     write_json(out / "metrics.json", metrics)
     write_predictions(out / "predictions.csv", rows)
     if plots:
-        plot_all(rows, out, thresholds or {"volume": 0.02, "surface_area": 2.0})
+        plot_all(rows, out, thresholds or MAGNITUDE_THRESHOLDS)
     return metrics

@@ -19,13 +19,16 @@ from coralmeter.extract.depth import DepthNoise, DepthOptions, extract_depth
 from coralmeter.extract.vggt import VGGTOptions, extract_vggt
 from coralmeter.io.dataset import Dataset
 from coralmeter.parallel import run_tasks
+from coralmeter.registry import Registry
 
 logger = logging.getLogger(__name__)
 
-EXTRACTORS: dict[str, Extractor] = {"depth": extract_depth, "carve": extract_carve, "vggt": extract_vggt}
+EXTRACTORS: Registry[Extractor] = Registry("extractor", {"depth": extract_depth, "carve": extract_carve,
+                                                         "vggt": extract_vggt})
 """Extractor functions by name: ``function(scene_dir, options) -> PointCloud``."""
 
-EXTRACTOR_OPTIONS: dict[str, type[ExtractOptions]] = {"depth": DepthOptions, "carve": CarveOptions, "vggt": VGGTOptions}
+EXTRACTOR_OPTIONS: Registry[type[ExtractOptions]] = Registry("extractor", {"depth": DepthOptions, "carve": CarveOptions,
+                                                                          "vggt": VGGTOptions})
 """Each extractor's options dataclass."""
 
 __all__ = [
@@ -40,9 +43,7 @@ def make_options(extractor: str, options: ExtractOptions | dict[str, Any] | None
     Raises:
         CoralmeterError: for an unknown extractor or option name.
     """
-    if extractor not in EXTRACTORS:
-        raise CoralmeterError(f"unknown extractor {extractor!r}: choose one of {', '.join(EXTRACTORS)}")
-    kind = EXTRACTOR_OPTIONS[extractor]
+    kind = EXTRACTOR_OPTIONS[EXTRACTORS.check(extractor)]
     if options is None:
         return kind()
     if isinstance(options, kind):

@@ -12,7 +12,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from coralmeter.errors import CoralmeterError
-from coralmeter.io.atomic import save_npz
+from coralmeter.io.atomic import json_default, save_npz
 
 
 @dataclass
@@ -57,7 +57,7 @@ class PointCloud:
         """Write the ``points/<extractor>.npz`` file (atomically)."""
         save_npz(
             path, points=self.points, confidence=self.confidence, centre=self.centre,
-            scale=np.float64(self.scale), meta=np.array(json.dumps(self.meta, default=_json_default)),
+            scale=np.float64(self.scale), meta=np.array(json.dumps(self.meta, default=json_default)),
         )
 
     @classmethod
@@ -71,20 +71,14 @@ class PointCloud:
                        scale=float(data["scale"]), meta=meta)
 
 
-def _json_default(value: Any) -> Any:
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    return str(value)
-
-
 Extractor = Callable[..., PointCloud]
 """An extractor: ``extractor(scene_dir, options) -> PointCloud`` (options: its dataclass)."""
 
 logger = logging.getLogger(__name__)
 
 SELECTIONS = ("all", "top25")
+CONFIDENCE_FLOOR = 0.05
+"""Lowest confidence a geometric extractor (depth, carve) gives a point, so that every confidence is positive."""
 DOWNSAMPLERS = ("voxel", "random")
 
 

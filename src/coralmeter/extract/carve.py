@@ -24,13 +24,11 @@ from scipy import ndimage
 from skimage.measure import marching_cubes
 
 from coralmeter.errors import CoralmeterError
-from coralmeter.extract.base import ExtractOptions, PointCloud, finish_cloud
+from coralmeter.extract.base import CONFIDENCE_FLOOR, ExtractOptions, PointCloud, finish_cloud
 from coralmeter.io.scene import Camera, Frame, load_scene
 
 logger = logging.getLogger(__name__)
 
-CONFIDENCE_FLOOR = 0.05
-"""Confidence of a hull point no silhouette rim touches (likely phantom volume)."""
 
 
 @dataclass

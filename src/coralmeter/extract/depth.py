@@ -18,13 +18,11 @@ import numpy as np
 from scipy import ndimage
 
 from coralmeter.errors import CoralmeterError
-from coralmeter.extract.base import ExtractOptions, PointCloud, finish_cloud
+from coralmeter.extract.base import CONFIDENCE_FLOOR, ExtractOptions, PointCloud, finish_cloud
 from coralmeter.io.scene import Camera, Frame, load_scene
 
 logger = logging.getLogger(__name__)
 
-CONFIDENCE_FLOOR = 0.05
-"""Lowest confidence a depth point gets, so that every confidence is positive."""
 
 
 @dataclass

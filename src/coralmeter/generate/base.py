@@ -1,9 +1,9 @@
-"""The generate stage: its config, its result type and its registry of backends."""
+"""The generate stage's interface: its config, its result type and the backend protocol."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable, Protocol
+from typing import Any, Protocol
 
 import trimesh
 
@@ -55,19 +55,3 @@ class Generator(Protocol):
     def generate(self, seed: int, morphology: str, resolution: int) -> Coral:
         """The coral of ``morphology`` for ``seed``; the same arguments give the same mesh."""
         ...
-
-
-def _procedural() -> Generator:
-    from coralmeter.generate.procedural import ProceduralGenerator
-
-    return ProceduralGenerator()
-
-
-def _infinigen() -> Generator:
-    from coralmeter.generate.infinigen import InfinigenGenerator
-
-    return InfinigenGenerator()
-
-
-GENERATORS: dict[str, Callable[[], Generator]] = {"procedural": _procedural, "infinigen": _infinigen}
-"""Backend name -> factory; the factory imports the backend, so optional ones cost nothing until used."""

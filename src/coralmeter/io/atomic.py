@@ -70,7 +70,7 @@ def _umask() -> int:
 def write_json(path: str | os.PathLike, data: Any) -> None:
     """Write ``data`` as indented JSON, atomically."""
     with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(data, indent=2, default=_json_default) + "\n")
+        tmp.write_text(json.dumps(data, indent=2, default=json_default) + "\n")
 
 
 def write_text(path: str | os.PathLike, text: str) -> None:
@@ -86,7 +86,8 @@ def save_npz(path: str | os.PathLike, **arrays: Any) -> None:
             np.savez_compressed(handle, **arrays)
 
 
-def _json_default(value: Any) -> Any:
+def json_default(value: Any) -> Any:
+    """``json.dumps(default=...)`` for numpy scalars and arrays and paths (the one used for every file)."""
     if isinstance(value, np.generic):
         return value.item()
     if isinstance(value, np.ndarray):

@@ -71,6 +71,10 @@ class Dataset:
     def points_path(self, coral_id: str, extractor: str) -> Path:
         return self.coral_dir(coral_id) / "points" / f"{extractor}.npz"
 
+    def descriptors_path(self, coral_id: str, extractor: str) -> Path:
+        """The descriptor cache of a coral's cloud (see ``coralmeter.models.descriptors.DescriptorCache``)."""
+        return self.coral_dir(coral_id) / "descriptors" / f"{extractor}.json"
+
     def exists(self) -> bool:
         return self.csv_path.is_file()
 

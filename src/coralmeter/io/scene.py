@@ -20,6 +20,9 @@ from coralmeter.io.atomic import atomic_path, write_json
 
 OPENGL_TO_OPENCV = np.diag([1.0, -1.0, -1.0, 1.0])
 
+RENDER_KEY = "coralmeter_render"
+"""Top-level transforms.json key recording the render settings of a rendered (not photographed) scene."""
+
 
 @dataclass
 class Camera:

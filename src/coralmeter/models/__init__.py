@@ -1,25 +1,27 @@
 """Decoders: point cloud (B, N, 4) → volume and surface area with uncertainty.
 
-``BACKBONES`` maps each decoder name of the paper's comparison to its class and config;
-adding one is a module and a line here.
+``BACKBONES`` maps each decoder name of the paper's comparison to its class (whose
+``config_class`` is its config dataclass); adding one is a module and a line here. Entries
+are imported on first use, so PyTorch Geometric loads only when a PyG backbone is chosen.
 """
 
 from __future__ import annotations
 
-from coralmeter.models.base import Backbone, BackboneConfig, RegressionHead
-from coralmeter.models.dgcnn import DGCNN, DGCNNConfig
-from coralmeter.models.graph import GCN, GIN, GraphConfig, GraphSAGE, PointTransformer
-from coralmeter.models.pointmlp import PointMLP, PointMLPConfig
+from typing import TYPE_CHECKING
 
-BACKBONES: dict[str, tuple[type[Backbone], type[BackboneConfig]]] = {
-    "dgcnn": (DGCNN, DGCNNConfig),
-    "gcn": (GCN, GraphConfig),
-    "gin": (GIN, GraphConfig),
-    "sage": (GraphSAGE, GraphConfig),
-    "pointtransformer": (PointTransformer, GraphConfig),
-    "pointmlp": (PointMLP, PointMLPConfig),
-}
-"""Decoder name → (backbone class, its config dataclass)."""
+from coralmeter.registry import Registry
 
-__all__ = ["BACKBONES", "Backbone", "BackboneConfig", "RegressionHead", "DGCNN", "DGCNNConfig", "GCN", "GIN",
-           "GraphSAGE", "PointTransformer", "GraphConfig", "PointMLP", "PointMLPConfig"]
+if TYPE_CHECKING:
+    from coralmeter.models.base import Backbone
+
+BACKBONES: Registry[type["Backbone"]] = Registry("backbone", {
+    "dgcnn": "coralmeter.models.dgcnn:DGCNN",
+    "gcn": "coralmeter.models.graph:GCN",
+    "gin": "coralmeter.models.graph:GIN",
+    "sage": "coralmeter.models.graph:GraphSAGE",
+    "pointtransformer": "coralmeter.models.graph:PointTransformer",
+    "pointmlp": "coralmeter.models.pointmlp:PointMLP",
+})
+"""Decoder name → backbone class."""
+
+__all__ = ["BACKBONES"]

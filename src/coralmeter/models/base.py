@@ -5,7 +5,7 @@ bbox max side 1 and centred, then per-point confidence) or 3 (xyz only) and retu
 ``(B, embedding_dim)`` global feature. :class:`RegressionHead` turns it into two raw numbers
 per cloud, which :class:`coralmeter.models.regressor.CoralRegressor` reads as a log-space mean
 and a log-space log variance. Backbones are chosen by name from
-``coralmeter.models.BACKBONES``.
+``coralmeter.models.BACKBONES``; each class names its config dataclass as ``config_class``.
 """
 
 from __future__ import annotations
@@ -54,6 +54,8 @@ class Backbone(nn.Module):
     """
 
     out_dim: int
+    config_class: type[BackboneConfig] = BackboneConfig
+    """The dataclass of this backbone's settings."""
 
     def __init__(self, config: BackboneConfig):
         super().__init__()

@@ -18,12 +18,17 @@ All are logarithms, so that multiplicative errors are additive for the network.
 Two more groups can be switched on: *local shape* (:func:`local_shape_descriptors`: how
 thick the cloud's surface is at three neighbourhood sizes, which tells sheets and thin
 branches from bulky parts) and the *silhouette* descriptors of
-:mod:`coralmeter.models.silhouettes`. Both are stored in the cloud's meta once computed.
-:func:`model_descriptors` assembles what a model's settings ask for.
+:mod:`coralmeter.models.silhouettes`. :data:`GROUPS` names the three groups with their
+versions; :func:`model_descriptors` assembles what a model's settings ask for, through a
+:class:`DescriptorCache` file keyed by what the values were computed from.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
+import logging
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
@@ -33,7 +38,8 @@ from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from coralmeter.errors import CoralmeterError
 from coralmeter.extract.base import PointCloud
-from coralmeter.io.scene import Scene
+from coralmeter.io.atomic import write_json
+from coralmeter.io.scene import Scene, load_scene
 from coralmeter.models.silhouettes import N_SILHOUETTE, silhouette_descriptors
 from coralmeter.models.silhouettes import VERSION as SILHOUETTE_VERSION
 
@@ -48,10 +54,10 @@ LOCAL_QUERIES = 3000
 THICKNESS_PERCENTILES = (10, 25, 50, 75, 90)
 FLATNESS_PERCENTILES = (25, 50, 75)
 N_LOCAL = len(LOCAL_RADII) * (len(THICKNESS_PERCENTILES) + len(FLATNESS_PERCENTILES))
+GLOBAL_VERSION = 1
 LOCAL_VERSION = 2
-META_KEY = "descriptors"
-"""Key of the descriptor cache in a cloud's meta."""
 _EPS = 1e-6
+log = logging.getLogger(__name__)
 _PAD = 4
 
 
@@ -132,51 +138,130 @@ def local_shape_descriptors(points: np.ndarray, seed: int = 0) -> np.ndarray:
     return np.log(np.maximum(values, _EPS)).astype(np.float32)
 
 
-def cached_descriptor(cloud: PointCloud, name: str, version: int, size: int,
-                      compute: Callable[[], np.ndarray]) -> np.ndarray:
-    """A descriptor group of a cloud: from ``cloud.meta["descriptors"][name]`` when stored there
-    at this version, else ``compute()``, then stored there (save the cloud to keep it)."""
-    cache = cloud.meta.setdefault(META_KEY, {})
-    stored = cache.get(name)
-    if isinstance(stored, dict) and stored.get("version") == version and len(stored.get("values", ())) == size:
-        return np.asarray(stored["values"], dtype=np.float32)
-    values = np.asarray(compute(), dtype=np.float32)
-    cache[name] = {"version": version, "values": [float(v) for v in values]}
-    return values
+def _compute_global(cloud: PointCloud, scene: Any) -> np.ndarray:
+    return cloud_descriptors(cloud.normalized())
+
+
+def _compute_local_shape(cloud: PointCloud, scene: Any) -> np.ndarray:
+    return local_shape_descriptors(cloud.normalized())
+
+
+def _compute_silhouettes(cloud: PointCloud, scene: Any) -> np.ndarray:
+    if scene is None:
+        raise CoralmeterError("this model reads the colony's silhouettes: give the scene its cloud came from")
+    return silhouette_descriptors(scene, cloud)
+
+
+@dataclass(frozen=True)
+class DescriptorGroup:
+    """One group of descriptors: its model-settings flag, its size, its version and how to compute it."""
+
+    setting: str
+    """The ``ModelSettings`` flag that switches the group on."""
+    size: int
+    version: int
+    """Bumped whenever the group's definition changes, so that cached values are recomputed."""
+    compute: Callable[[PointCloud, Any], np.ndarray]
+    reads_scene: bool = False
+    """Whether the values depend on the scene's masks and cameras, not only on the cloud."""
+
+
+GROUPS: dict[str, DescriptorGroup] = {
+    "global": DescriptorGroup("descriptors", N_DESCRIPTORS, GLOBAL_VERSION, _compute_global),
+    "local_shape": DescriptorGroup("local_shape", N_LOCAL, LOCAL_VERSION, _compute_local_shape),
+    "silhouettes": DescriptorGroup("silhouettes", N_SILHOUETTE, SILHOUETTE_VERSION, _compute_silhouettes,
+                                   reads_scene=True),
+}
+"""Descriptor groups by name, in the order a model's descriptor vector concatenates them."""
+
+
+def descriptor_groups(settings: Any) -> dict[str, int]:
+    """The groups (name → version) that a model with these settings reads."""
+    return {name: group.version for name, group in GROUPS.items() if getattr(settings, group.setting, False)}
 
 
 def descriptor_count(settings: Any) -> int:
     """Length of the descriptor vector a model with these settings reads (0 = none)."""
-    count = N_DESCRIPTORS if getattr(settings, "descriptors", False) else 0
-    count += N_LOCAL if getattr(settings, "local_shape", False) else 0
-    return count + (N_SILHOUETTE if getattr(settings, "silhouettes", False) else 0)
+    return sum(GROUPS[name].size for name in descriptor_groups(settings))
 
 
-def model_descriptors(settings: Any, points: np.ndarray, cloud: PointCloud | None = None,
-                      scene: Scene | str | Path | None = None) -> np.ndarray | None:
+def descriptor_key(name: str, cloud: PointCloud, scene: Scene | str | Path | None = None) -> str:
+    """What a group's values were computed from: a hash of the group's version, the cloud and
+    (for groups that read the scene) the scene's cameras and masks."""
+    group = GROUPS[name]
+    digest = hashlib.sha256(f"{name}/{group.version}".encode())
+    for array in (cloud.points, cloud.confidence, cloud.centre, np.float64(cloud.scale)):
+        digest.update(np.ascontiguousarray(array).tobytes())
+    if group.reads_scene and scene is not None:
+        scene = scene if isinstance(scene, Scene) else load_scene(scene)
+        digest.update(json.dumps([frame.camera.camera_to_world.tolist() for frame in scene.frames]).encode())
+        for frame in scene.frames:
+            digest.update(frame.camera.intrinsics.tobytes())
+            if frame.mask_path is not None and frame.mask_path.is_file():
+                digest.update(frame.mask_path.read_bytes())
+    return digest.hexdigest()
+
+
+class DescriptorCache:
+    """Computed descriptor groups of one cloud, in a JSON file of their own.
+
+    The file maps each group to ``{"key": descriptor_key(...), "values": [...]}``; a value is
+    reused only when its key matches, so a changed cloud, scene or group definition is
+    recomputed. The extractor's output is never rewritten. ``path=None`` caches nothing.
+    """
+
+    def __init__(self, path: str | Path | None):
+        self.path = Path(path) if path is not None else None
+        self._data: dict[str, Any] | None = None
+
+    def _read(self) -> dict[str, Any]:
+        if self._data is None:
+            self._data = {}
+            if self.path is not None and self.path.is_file():
+                try:
+                    self._data = json.loads(self.path.read_text())
+                except (OSError, ValueError):
+                    log.warning("descriptor cache %s is unreadable; recomputing", self.path)
+        return self._data
+
+    def get(self, name: str, key: str) -> np.ndarray | None:
+        stored = self._read().get(name)
+        if isinstance(stored, dict) and stored.get("key") == key and len(stored.get("values", ())) == GROUPS[name].size:
+            return np.asarray(stored["values"], dtype=np.float32)
+        return None
+
+    def put(self, name: str, key: str, values: np.ndarray) -> None:
+        data = self._read()
+        data[name] = {"key": key, "values": [float(v) for v in values]}
+        if self.path is not None:
+            write_json(self.path, data)
+
+
+def model_descriptors(settings: Any, cloud: PointCloud, scene: Scene | str | Path | None = None,
+                      cache: DescriptorCache | None = None) -> np.ndarray | None:
     """The descriptor vector a model with these settings reads, or None when it reads none.
 
     Args:
         settings: the model settings (``descriptors``, ``local_shape``, ``silhouettes``).
-        points: the normalised points the model is given (after its point selection).
-        cloud: the coral's cloud (local shape: all its points; silhouettes: the colony's
-            depth along each view); computed groups are cached in its meta.
+        cloud: the coral's whole cloud, as the model is given it.
         scene: the coral's scene folder or scene (silhouettes: its masks and cameras).
+        cache: where computed groups are kept and looked up (None: compute every time).
 
     Raises:
         CoralmeterError: when the settings ask for silhouettes and no scene is given.
     """
+    cache = cache or DescriptorCache(None)
     parts = []
-    if getattr(settings, "descriptors", False):
-        parts.append(cloud_descriptors(points))
-    if getattr(settings, "local_shape", False):
-        if cloud is None:
-            raise CoralmeterError("this model reads the cloud's local shape: give the whole cloud")
-        parts.append(cached_descriptor(cloud, "local_shape", LOCAL_VERSION, N_LOCAL,
-                                       lambda: local_shape_descriptors(cloud.normalized())))
-    if getattr(settings, "silhouettes", False):
-        if cloud is None or scene is None:
+    for name in descriptor_groups(settings):
+        group = GROUPS[name]
+        if group.reads_scene and scene is None:
             raise CoralmeterError("this model reads the colony's silhouettes: give the scene its cloud came from")
-        parts.append(cached_descriptor(cloud, "silhouettes", SILHOUETTE_VERSION, N_SILHOUETTE,
-                                       lambda: silhouette_descriptors(scene, cloud)))
+        if group.reads_scene and not isinstance(scene, Scene):
+            scene = load_scene(scene)
+        key = descriptor_key(name, cloud, scene)
+        values = cache.get(name, key)
+        if values is None:
+            values = np.asarray(group.compute(cloud, scene), dtype=np.float32)
+            cache.put(name, key, values)
+        parts.append(values)
     return np.concatenate(parts).astype(np.float32) if parts else None

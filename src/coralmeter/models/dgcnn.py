@@ -45,6 +45,8 @@ class DGCNN(Backbone):
         - output: (B, embedding_dim)
     """
 
+    config_class = DGCNNConfig
+
     def __init__(self, config: DGCNNConfig | None = None):
         config = config or DGCNNConfig()
         super().__init__(config)

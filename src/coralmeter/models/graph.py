@@ -55,6 +55,8 @@ class GraphBackbone(Backbone):
         - output: (B, embedding_dim)
     """
 
+    config_class = GraphConfig
+
     def __init__(self, convolution: str, config: GraphConfig | None = None):
         config = config or GraphConfig()
         super().__init__(config)

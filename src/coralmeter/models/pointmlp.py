@@ -121,6 +121,8 @@ class PointMLP(Backbone):
         - output: (B, embedding_dim)
     """
 
+    config_class = PointMLPConfig
+
     def __init__(self, config: PointMLPConfig | None = None):
         config = config or PointMLPConfig()
         super().__init__(config)

@@ -20,21 +20,20 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from coralmeter.inputs import TARGETS
 from coralmeter.models import BACKBONES
 from coralmeter.models.base import BackboneConfig, RegressionHead
+from coralmeter.models.settings import ModelSettings
 from coralmeter.models.descriptors import descriptor_count
 
 DESCRIPTOR_CLAMP = 5.0
 """Standardised descriptors are clamped to ± this many training standard deviations."""
 
-TARGETS = ("volume", "surface_area")
-"""Regressed quantities, in output order."""
 LOG_MEAN_RANGE = (-10.0, 10.0)
 """Soft range of the head's log-space mean offset from the prior."""
 LOG_VARIANCE_RANGE = (-12.0, 8.0)
@@ -73,10 +72,8 @@ class CoralRegressor(nn.Module):
     def __init__(self, backbone: str = "dgcnn", config: BackboneConfig | None = None, shared_backbone: bool = False,
                  n_descriptors: int = 0, descriptor_dim: int = 64):
         super().__init__()
-        if backbone not in BACKBONES:
-            raise ValueError(f"unknown backbone {backbone!r}: choose one of {', '.join(BACKBONES)}")
-        backbone_class, config_class = BACKBONES[backbone]
-        config = config or config_class()
+        backbone_class = BACKBONES[backbone]
+        config = config or backbone_class.config_class()
         self.backbone_name, self.config, self.shared_backbone = backbone, config, shared_backbone
         if shared_backbone:
             self.backbone = backbone_class(config)
@@ -148,18 +145,14 @@ class CoralRegressor(nn.Module):
         return outputs
 
 
-def build_regressor(settings: Any, in_channels: int = 4) -> CoralRegressor:
+def build_regressor(settings: ModelSettings, in_channels: int = 4) -> CoralRegressor:
     """A :class:`CoralRegressor` from flat model settings (the training config's ``model``).
 
     Args:
-        settings: an object with ``backbone``, ``k``, ``channels``, ``embedding``, ``hidden``,
-            ``dropout`` and ``shared_backbone`` attributes, and optionally ``descriptors``
-            (read global cloud descriptors too) and ``silhouettes`` (and silhouette descriptors).
+        settings: the backbone, its size, and the descriptor groups the heads read.
         in_channels: 4 = xyz + confidence, 3 = xyz only.
     """
-    if settings.backbone not in BACKBONES:
-        raise ValueError(f"unknown backbone {settings.backbone!r}: choose one of {', '.join(BACKBONES)}")
-    config_class = BACKBONES[settings.backbone][1]
+    config_class = BACKBONES[settings.backbone].config_class
     fields = {field.name for field in dataclasses.fields(config_class)}
     values = {"in_channels": in_channels, "k": settings.k, "embedding_dim": settings.embedding,
               "head_hidden": tuple(settings.hidden), "dropout": settings.dropout}

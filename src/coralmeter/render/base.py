@@ -6,9 +6,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from coralmeter.errors import CoralmeterError
-
-LAYOUT_DEFAULT_VIEWS: dict[str, int] = {"ring": 30, "section80": 16, "sphere": 30}
-"""Camera layouts and their default number of views."""
+from coralmeter.render.cameras import LAYOUTS
 
 DEPTH_BACKENDS: tuple[str, ...] = ("raycast", "vtk")
 """Ways to compute masks and depth: exact ray casting (Embree) or VTK's z-buffer."""
@@ -73,7 +71,7 @@ class RenderConfig:
     @property
     def view_count(self) -> int:
         """The number of views, with the layout's default filled in."""
-        return self.views if self.views is not None else LAYOUT_DEFAULT_VIEWS.get(self.layout, 0)
+        return self.views if self.views is not None else LAYOUTS[self.layout].default_views
 
     def validate(self) -> "RenderConfig":
         """Check the values and return self.
@@ -81,8 +79,7 @@ class RenderConfig:
         Raises:
             CoralmeterError: naming the first bad value and the valid choices.
         """
-        if self.layout not in LAYOUT_DEFAULT_VIEWS:
-            raise CoralmeterError(f"unknown layout {self.layout!r}: choose one of {', '.join(LAYOUT_DEFAULT_VIEWS)}")
+        LAYOUTS.check(self.layout)
         if self.views is not None and self.views < 1:
             raise CoralmeterError(f"--views must be at least 1, got {self.views}")
         if self.width < 2 or self.height < 2:

@@ -6,13 +6,17 @@ matrices built by a look-at with +Z as the up hint.
 
 from __future__ import annotations
 
-from typing import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
 from coralmeter.errors import CoralmeterError
 from coralmeter.io.scene import Camera
-from coralmeter.render.base import RenderConfig
+from coralmeter.registry import Registry
+
+if TYPE_CHECKING:
+    from coralmeter.render.base import RenderConfig
 
 _UP = np.array([0.0, 0.0, 1.0])
 
@@ -96,12 +100,21 @@ def sphere_directions(config: RenderConfig, views: int, rng: np.random.Generator
     return _spherical(azimuth, np.arcsin(z))
 
 
-LAYOUTS: dict[str, Callable[[RenderConfig, int, np.random.Generator], np.ndarray]] = {
-    "ring": ring_directions,
-    "section80": section_directions,
-    "sphere": sphere_directions,
-}
-"""Layout name -> function giving the viewing directions."""
+@dataclass(frozen=True)
+class Layout:
+    """A camera layout: its viewing directions and its default number of views."""
+
+    directions: Callable[["RenderConfig", int, np.random.Generator], np.ndarray]
+    """``directions(config, views, rng)`` → (views, 3) unit vectors from the colony to the cameras."""
+    default_views: int
+
+
+LAYOUTS: Registry[Layout] = Registry("layout", {
+    "ring": Layout(ring_directions, 30),
+    "section80": Layout(section_directions, 16),
+    "sphere": Layout(sphere_directions, 30),
+})
+"""Layout name → its directions and default view count."""
 
 
 def _perpendicular_offset(direction: np.ndarray, radius: float, rng: np.random.Generator) -> np.ndarray:
@@ -142,7 +155,7 @@ def make_cameras(config: RenderConfig, centre: np.ndarray, radius: float, rng: n
         raise CoralmeterError(f"the mesh has no extent (bounding radius {radius}): check the mesh file")
     views = config.view_count
     centre = np.asarray(centre, dtype=np.float64)
-    directions = LAYOUTS[config.layout](config, views, rng)
+    directions = LAYOUTS[config.layout].directions(config, views, rng)
     if config.fov_per == "coral":
         fovs = np.full(views, rng.uniform(*config.fov_range_deg))
     else:

@@ -16,7 +16,7 @@ from coralmeter import __version__
 from coralmeter.errors import CoralmeterError
 from coralmeter.io.atomic import atomic_dir
 from coralmeter.io.dataset import Dataset
-from coralmeter.io.scene import Camera, save_npy, save_png, write_transforms
+from coralmeter.io.scene import RENDER_KEY, Camera, save_npy, save_png, write_transforms
 from coralmeter.parallel import run_tasks
 from coralmeter.render.base import RenderConfig
 from coralmeter.render.cameras import bounding_sphere, make_cameras
@@ -26,8 +26,6 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-RENDER_KEY = "coralmeter_render"
-"""Top-level transforms.json key recording the render settings."""
 
 
 @dataclass

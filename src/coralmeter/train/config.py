@@ -6,37 +6,9 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
-from coralmeter.errors import CoralmeterError
-from coralmeter.train.data import PointSampling
-
-
-@dataclass
-class ModelSettings:
-    """Which network and how large."""
-
-    backbone: str = "dgcnn"
-    """Decoder architecture: dgcnn (paper), gcn, gin, sage, pointtransformer, pointmlp."""
-    k: int = 30
-    """Neighbours per point in the kNN graph."""
-    channels: tuple[int, ...] = (64, 64, 128, 256, 256)
-    """Output channels of the graph blocks."""
-    embedding: int = 1024
-    """Channels of the per-point embedding before global max pooling."""
-    hidden: tuple[int, ...] = (512, 128)
-    """Hidden sizes of the regression MLP."""
-    dropout: float = 0.3
-    """Dropout in the regression MLP."""
-    shared_backbone: bool = False
-    """One backbone with two heads instead of two separate networks (the paper's choice)."""
-    descriptors: bool = False
-    """Also feed global geometric descriptors of the whole cloud to the heads (not in the paper)."""
-    local_shape: bool = False
-    """Also feed local surface thickness and flatness of the whole cloud to the heads (not in the paper).
-    The values depend on the extractor's noise as much as on the coral: a model that reads them
-    must see clouds with its training clouds' noise (predict repeats it) and is wrong on clean ones."""
-    silhouettes: bool = False
-    """Also feed silhouette-thickness descriptors of the scene's masks to the heads (not in the paper;
-    needs masks at prediction time)."""
+from coralmeter.inputs import PointSampling
+from coralmeter.models.settings import ModelSettings
+from coralmeter.registry import Registry
 
 
 @dataclass
@@ -92,8 +64,10 @@ class TrainConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "TrainConfig":
         data = dict(data)
-        model = ModelSettings(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.pop("model", {}).items()})
-        sampling = PointSampling(**data.pop("sampling", {}))
+        model = ModelSettings.from_dict(data.pop("model", {}))
+        # 0.3 configs had a second point selection here; selection is the extractor's alone now
+        sampling_fields = {f.name for f in dataclasses.fields(PointSampling)}
+        sampling = PointSampling(**{k: v for k, v in data.pop("sampling", {}).items() if k in sampling_fields})
         known = {f.name for f in dataclasses.fields(cls)}
         return cls(model=model, sampling=sampling, **{k: v for k, v in data.items() if k in known})
 
@@ -127,11 +101,10 @@ def _tiny() -> TrainConfig:
     )
 
 
-PRESETS = {"paper": _paper, "cpu": _cpu, "tiny": _tiny}
+PRESETS: Registry = Registry("preset", {"paper": _paper, "cpu": _cpu, "tiny": _tiny})
+"""Preset name → a function returning a fresh config."""
 
 
 def preset(name: str) -> TrainConfig:
     """A fresh config for a named preset."""
-    if name not in PRESETS:
-        raise CoralmeterError(f"unknown preset {name!r}: choose one of {', '.join(PRESETS)}")
     return PRESETS[name]()

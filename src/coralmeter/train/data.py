@@ -2,11 +2,8 @@
 
 from __future__ import annotations
 
-import copy
 import logging
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import torch
@@ -14,76 +11,13 @@ from torch.utils.data import Dataset as TorchDataset
 
 from coralmeter.errors import CoralmeterError
 from coralmeter.extract.base import PointCloud
+from coralmeter.inputs import TARGETS, PointSampling, cloud_to_input, model_points, symmetry_transform
 from coralmeter.io.dataset import CoralRecord, Dataset
-from coralmeter.models.descriptors import META_KEY, model_descriptors
+from coralmeter.io.scene import Scene, load_scene
+from coralmeter.models.descriptors import DescriptorCache, model_descriptors
+from coralmeter.models.settings import ModelSettings
 
 log = logging.getLogger(__name__)
-
-TARGETS = ("volume", "surface_area")
-
-
-@dataclass
-class PointSampling:
-    """How a cloud becomes a fixed-size model input."""
-
-    n_points: int = 1024
-    """Points drawn per coral per step (a fresh random subset every epoch, as in the paper)."""
-    selection: str = "all"
-    """"all" points, or "top25": the 25 % with the highest confidence (the paper's ablation)."""
-    use_confidence: bool = True
-    """Feed confidence as the 4th input feature (else a constant 1)."""
-    max_stored_points: int = 60_000
-    """Points kept in memory per coral (a fixed random subset of the cloud); bounds RAM."""
-
-
-def select_points(cloud: PointCloud, selection: str) -> tuple[np.ndarray, np.ndarray]:
-    """Normalised points (N, 3) and confidences (N,) after the selection rule."""
-    points, confidence = cloud.normalized(), cloud.confidence
-    if selection == "top25":
-        keep = confidence >= np.quantile(confidence, 0.75)
-        points, confidence = points[keep], confidence[keep]
-    elif selection != "all":
-        raise CoralmeterError(f"unknown point selection {selection!r}: use all or top25")
-    return points, confidence
-
-
-def normalise_confidence(confidence: np.ndarray) -> np.ndarray:
-    """Map confidences of any extractor to (0, 1] by dividing by their 99th percentile.
-
-    Extractors differ in range (VGGT's start at 1 and are unbounded; ``depth`` and ``carve``
-    lie in (0, 1]); a per-cloud rank-preserving rescale keeps the feature comparable.
-    """
-    top = float(np.quantile(confidence, 0.99)) if len(confidence) else 1.0
-    return np.clip(confidence / max(top, 1e-12), 0.0, 1.0).astype(np.float32)
-
-
-def cloud_to_input(points: np.ndarray, confidence: np.ndarray, n_points: int, rng: np.random.Generator,
-                   use_confidence: bool = True) -> np.ndarray:
-    """Draw ``n_points`` (with replacement only when the cloud is smaller) into a (n, 4) array."""
-    if len(points) == 0:
-        raise CoralmeterError("the point cloud is empty: check the masks and the extractor's output")
-    index = rng.choice(len(points), size=n_points, replace=len(points) < n_points)
-    features = np.empty((n_points, 4), dtype=np.float32)
-    features[:, :3] = points[index]
-    features[:, 3] = confidence[index] if use_confidence else 1.0
-    return features
-
-
-def symmetry_transform(features: np.ndarray, code: int) -> np.ndarray:
-    """Apply one of the 8 transforms (4 quarter turns about z × mirror in x) that keep the bbox.
-
-    These change neither volume, area nor the axis-aligned bounding box, so the normalised
-    ground truth is unchanged: a safe augmentation.
-    """
-    out = features.copy()
-    turns, mirror = code % 4, code // 4
-    x, y = out[:, 0].copy(), out[:, 1].copy()
-    for _ in range(turns):
-        x, y = -y, x
-    if mirror:
-        x = -x
-    out[:, 0], out[:, 1] = x, y
-    return out
 
 
 class CoralPointDataset(TorchDataset):
@@ -91,13 +25,14 @@ class CoralPointDataset(TorchDataset):
 
     Each item is a fresh random subset of the coral's points (and, when ``augment``, a random
     bbox-preserving symmetry), with the normalised ground truth and the descriptors that
-    ``model`` asks for (:func:`coralmeter.models.descriptors.model_descriptors`). Silhouette
-    descriptors computed here are stored in the cloud's file, so that it happens once.
+    ``model`` asks for (:func:`coralmeter.models.descriptors.model_descriptors`), cached in
+    ``corals/<id>/descriptors/`` so that they are computed once; the clouds are only read.
+    ``cloud_meta`` (path, meta) and ``scenes`` keep what the input recipe is made from.
     """
 
     def __init__(self, root: str | Path, split: str, extractor: str, sampling: PointSampling,
-                 augment: bool = False, seed: int = 0, ids: list[str] | None = None, model: Any = None,
-                 progress: bool = False):
+                 augment: bool = False, seed: int = 0, ids: list[str] | None = None,
+                 model: ModelSettings | None = None, progress: bool = False):
         from tqdm.auto import tqdm
 
         self.dataset = Dataset(root).require()
@@ -110,6 +45,8 @@ class CoralPointDataset(TorchDataset):
         self.points: list[np.ndarray] = []
         self.confidence: list[np.ndarray] = []
         self.descriptors: list[np.ndarray] = []
+        self.cloud_meta: list[tuple[str, dict]] = []
+        self.scenes: list[Scene] = []
         missing = 0
         rng = np.random.default_rng(seed)
         for record in tqdm(records, desc=f"load {split}", unit="coral", disable=not progress):
@@ -118,19 +55,21 @@ class CoralPointDataset(TorchDataset):
                 missing += 1
                 continue
             cloud = PointCloud.load(path)
-            points, confidence = select_points(cloud, sampling.selection)
-            cached = copy.deepcopy(cloud.meta.get(META_KEY))
-            values = model_descriptors(model, points, cloud, self.dataset.scene_dir(record.id))
-            if values is not None:
-                self.descriptors.append(values)
-            if cloud.meta.get(META_KEY) != cached:
-                cloud.save(path)
+            scene = load_scene(self.dataset.scene_dir(record.id))
+            points, confidence = model_points(cloud)
+            if model is not None:
+                cache = DescriptorCache(self.dataset.descriptors_path(record.id, extractor))
+                values = model_descriptors(model, cloud, scene, cache)
+                if values is not None:
+                    self.descriptors.append(values)
             if len(points) > sampling.max_stored_points:
                 keep = rng.choice(len(points), sampling.max_stored_points, replace=False)
                 points, confidence = points[keep], confidence[keep]
             self.records.append(record)
             self.points.append(points)
-            self.confidence.append(normalise_confidence(confidence))
+            self.confidence.append(confidence)
+            self.cloud_meta.append((str(path), cloud.meta))
+            self.scenes.append(scene)
         if missing:
             log.warning("%d corals of split %s have no %s points; skipped", missing, split, extractor)
         self.epoch = 0
@@ -150,8 +89,7 @@ class CoralPointDataset(TorchDataset):
         record = self.records[index]
         item = {
             "points": torch.from_numpy(features),
-            "volume": torch.tensor(record.volume, dtype=torch.float32),
-            "surface_area": torch.tensor(record.surface_area, dtype=torch.float32),
+            **{target: torch.tensor(getattr(record, target), dtype=torch.float32) for target in TARGETS},
             "id": record.id,
         }
         if self.descriptors:
@@ -169,7 +107,4 @@ class CoralPointDataset(TorchDataset):
         """Median of each target: the model's log-space prior."""
         if not self.records:
             raise CoralmeterError("no training corals with points: run generate, render and extract first")
-        return {
-            "volume": float(np.median([r.volume for r in self.records])),
-            "surface_area": float(np.median([r.surface_area for r in self.records])),
-        }
+        return {target: float(np.median([getattr(r, target) for r in self.records])) for target in TARGETS}

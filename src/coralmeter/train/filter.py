@@ -10,10 +10,10 @@ from typing import Any
 import numpy as np
 
 from coralmeter.errors import CoralmeterError
+from coralmeter.evaluate.predictions import predict_split
 from coralmeter.inference import load_model
+from coralmeter.inputs import TARGETS
 from coralmeter.io.atomic import write_text
-from coralmeter.train.data import TARGETS
-from coralmeter.train.run import predict_split
 
 
 def flag_worst(rows: list[dict[str, Any]], share: float = 0.03) -> list[dict[str, Any]]:
@@ -36,9 +36,15 @@ def flag_worst(rows: list[dict[str, Any]], share: float = 0.03) -> list[dict[str
 
 def filter_dataset(run: str | Path, dataset_root: str | Path, out: str | Path, share: float = 0.03,
                    split: str = "train") -> tuple[list[str], list[dict[str, Any]]]:
-    """Predict ``split`` with the run's best model, flag the worst, write kept ids and flagged rows."""
+    """Predict ``split`` with the run's model, flag the worst, write kept ids and flagged rows.
+
+    The run's ``weights.pt`` is used, or its ``checkpoints/best.ckpt`` when training stopped
+    before exporting (the ranking does not need σ's calibration).
+    """
     run = Path(run)
     checkpoint = run / "weights.pt" if (run / "weights.pt").is_file() else run / "checkpoints" / "best.ckpt"
+    if not checkpoint.is_file():
+        raise CoralmeterError(f"{run} has neither weights.pt nor checkpoints/best.ckpt: give a training run folder")
     rows = predict_split(load_model(checkpoint), dataset_root, split)
     if not rows:
         raise CoralmeterError(f"no {split} corals with points in {dataset_root}")

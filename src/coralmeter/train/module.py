@@ -8,26 +8,29 @@ import lightning as L
 import numpy as np
 import torch
 
+from coralmeter.inference import CHECKPOINT_KEY, model_record
+from coralmeter.inputs import TARGETS
 from coralmeter.models.losses import HybridLoss
-from coralmeter.train.config import ModelSettings, TrainConfig
-from coralmeter.train.data import TARGETS
-
-
-def build_regressor(settings: ModelSettings, in_channels: int = 4) -> torch.nn.Module:
-    """The network for ``settings`` (volume and area heads)."""
-    from coralmeter.models.regressor import build_regressor as build
-
-    return build(settings, in_channels=in_channels)
+from coralmeter.models.regressor import build_regressor
+from coralmeter.recipe import InputRecipe
+from coralmeter.train.config import TrainConfig
 
 
 class CoralModule(L.LightningModule):
-    """Trains a volume regressor and an area regressor together."""
+    """Trains a volume regressor and an area regressor together.
 
-    def __init__(self, config: dict[str, Any], target_prior: dict[str, float],
+    Every checkpoint it saves carries the model record of :func:`coralmeter.inference.model_record`
+    (settings, input recipe, target prior), so ``load_model`` reads ``.ckpt`` files as it reads
+    exported weights.
+    """
+
+    def __init__(self, config: dict[str, Any], target_prior: dict[str, float], recipe: dict[str, Any],
                  descriptor_stats: list[list[float]] | None = None):
         super().__init__()
         self.save_hyperparameters()
         self.config = TrainConfig.from_dict(config)
+        self.recipe = InputRecipe.from_dict(recipe)
+        self.target_prior = dict(target_prior)
         self.model = build_regressor(self.config.model)
         self.model.set_target_prior(**target_prior)
         if descriptor_stats is not None:
@@ -77,6 +80,10 @@ class CoralModule(L.LightningModule):
             mape = (100.0 * (mu - truth).abs() / truth).mean()
             self.log(f"val_mape_{target}", mape, prog_bar=True, sync_dist=True)
         self._val_outputs.clear()
+
+    def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        checkpoint[CHECKPOINT_KEY] = model_record(self.config.model, self.recipe, self.target_prior,
+                                                  train_config=self.config.to_dict())
 
     def configure_optimizers(self) -> dict[str, Any]:
         optimizer = torch.optim.AdamW(self.parameters(), lr=self.config.lr, weight_decay=self.config.weight_decay)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import logging
 import time
 from dataclasses import dataclass
@@ -10,24 +9,23 @@ from pathlib import Path
 from typing import Any
 
 import lightning as L
-import numpy as np
 import torch
 from lightning.pytorch.callbacks import EarlyStopping, ModelCheckpoint
 from lightning.pytorch.loggers import CSVLogger
 from torch.utils.data import DataLoader
 
 from coralmeter.errors import CoralmeterError
-from coralmeter.inference import LoadedModel, export_weights, predict_cloud
-from coralmeter.io.atomic import write_json, write_text
-from coralmeter.io.dataset import Dataset
-from coralmeter.extract.base import PointCloud
+from coralmeter.evaluate.predictions import calibration_factors, predict_split, write_predictions
+from coralmeter.inference import CHECKPOINT_KEY, export_weights, load_model
+from coralmeter.inputs import TARGETS
+from coralmeter.io.atomic import atomic_path, write_json, write_text
+from coralmeter.models.descriptors import descriptor_groups
+from coralmeter.recipe import training_recipe
 from coralmeter.train.config import TrainConfig
-from coralmeter.train.data import TARGETS, CoralPointDataset
+from coralmeter.train.data import CoralPointDataset
 from coralmeter.train.module import CoralModule, seed_everything
 
 log = logging.getLogger(__name__)
-
-Z_90 = 1.6448536269514722
 
 
 @dataclass
@@ -56,9 +54,14 @@ def train(dataset_root: str | Path, out: str | Path, config: TrainConfig, resume
           progress: bool = True, train_ids: list[str] | None = None) -> TrainResult:
     """Train on the ``train`` split, early-stop on ``val``, calibrate σ on ``val``.
 
+    The input recipe is read off the training and validation clouds and scenes (which must
+    all come from one extractor with one set of options) and stored in every checkpoint; the
+    σ calibration is added to ``best.ckpt`` and ``weights.pt`` once fitted.
+
     Args:
         dataset_root: a dataset folder whose corals have ``points/<extractor>.npz``.
-        out: the run folder (config.json, checkpoints/, metrics.csv, predictions_val.csv, weights.pt).
+        out: the run folder (config.json, checkpoints/, metrics.csv, predictions_val.csv,
+            weights.pt, summary.json).
         config: the resolved training config.
         resume: a Lightning checkpoint to continue from.
         progress: show Lightning's progress bar.
@@ -83,8 +86,10 @@ def train(dataset_root: str | Path, out: str | Path, config: TrainConfig, resume
             f"{dataset_root}: {len(train_set)} train and {len(val_set)} val corals have {config.extractor} points: "
             f"run 'coralmeter extract --dataset {dataset_root} --extractor {config.extractor}' first"
         )
+    recipe = training_recipe(train_set.cloud_meta + val_set.cloud_meta, train_set.scenes + val_set.scenes,
+                             config.sampling.n_points, config.sampling.use_confidence, descriptor_groups(config.model))
     stats = train_set.descriptor_stats()
-    module = CoralModule(config.to_dict(), train_set.target_medians(),
+    module = CoralModule(config.to_dict(), train_set.target_medians(), recipe.to_dict(),
                          None if stats is None else [stats[0].tolist(), stats[1].tolist()])
     train_loader = DataLoader(train_set, batch_size=config.batch_size, shuffle=True, collate_fn=collate,
                               num_workers=config.num_workers, drop_last=len(train_set) > config.batch_size)
@@ -106,100 +111,31 @@ def train(dataset_root: str | Path, out: str | Path, config: TrainConfig, resume
     if not trainer.is_global_zero:
         return result
     _copy_metrics(out)
-    model = _loaded_from(best, config)
+    model = load_model(best)
     rows = predict_split(model, dataset_root, "val", calibrated=False)
-    model.calibration = calibration_factors(rows)
+    model.calibration, model.calibrated = calibration_factors(rows), True
     write_predictions(out / "predictions_val.csv", rows, model.calibration)
-    trained_on = {"dataset": str(dataset_root), "train_corals": len(train_set), "val_corals": len(val_set),
-                  "extractor": config.extractor, "extractor_options": _extractor_options(dataset_root, train_set),
-                  "preset": config.preset, "epochs": trainer.current_epoch}
-    export_weights(model, result.weights, trained_on)
+    model.trained_on = {"dataset": str(dataset_root), "train_corals": len(train_set), "val_corals": len(val_set),
+                        "preset": config.preset, "epochs": trainer.current_epoch}
+    _add_calibration(best, model.calibration, model.trained_on)
+    export_weights(model, result.weights)
     result.calibration = model.calibration
     result.seconds = time.time() - started
     write_json(out / "summary.json", {"best_checkpoint": str(best), "weights": str(result.weights),
-                                       "calibration": model.calibration, "seconds": result.seconds, **trained_on})
+                                       "calibration": model.calibration, "seconds": result.seconds,
+                                       "recipe": recipe.to_dict(), **model.trained_on})
     return result
 
 
-def _extractor_options(dataset_root: str | Path, train_set: CoralPointDataset) -> dict[str, Any]:
-    """The extractor settings of the training clouds that predict must repeat (the noise model).
-
-    A model trained on noisy depth clouds reads clean ones as a different, smaller coral, so
-    the checkpoint records the setting and ``predict`` applies it by default.
-    """
-    record = train_set.records[0]
-    return repeatable_options(PointCloud.load(Dataset(dataset_root).points_path(record.id, train_set.extractor)))
-
-
-def repeatable_options(cloud: PointCloud) -> dict[str, Any]:
-    """The extractor settings of ``cloud`` that a model's inputs depend on: ``{"noise": True}`` or ``{}``."""
-    return {"noise": True} if cloud.meta.get("settings", {}).get("noise") else {}
-
-
-def _loaded_from(checkpoint: Path, config: TrainConfig) -> LoadedModel:
+def _add_calibration(checkpoint: Path, calibration: dict[str, float], trained_on: dict[str, Any]) -> None:
+    """Write the fitted σ calibration into a Lightning checkpoint's model record (atomically)."""
     data = torch.load(checkpoint, map_location="cpu", weights_only=False)
-    hyper = data["hyper_parameters"]
-    module = CoralModule(hyper["config"], hyper["target_prior"], hyper.get("descriptor_stats"))
-    module.load_state_dict(data["state_dict"])
-    module.model.eval()
-    return LoadedModel(network=module.model, config=config, source=str(checkpoint))
+    data[CHECKPOINT_KEY].update(calibration=dict(calibration), trained_on=dict(trained_on))
+    with atomic_path(checkpoint) as tmp:
+        torch.save(data, tmp)
 
 
 def _copy_metrics(out: Path) -> None:
     logged = out / "logs" / "metrics.csv"
     if logged.is_file():
         write_text(out / "metrics.csv", logged.read_text())
-
-
-def predict_split(model: LoadedModel, dataset_root: str | Path, split: str, calibrated: bool = True,
-                  extractor: str | None = None, progress: bool = False) -> list[dict[str, Any]]:
-    """Predict every coral of a split that has points; one dict per coral."""
-    from tqdm.auto import tqdm
-
-    dataset = Dataset(dataset_root).require()
-    extractor = extractor or model.config.extractor
-    rows = []
-    for record in tqdm(dataset.records(split), desc=f"predict {split}", disable=not progress, unit="coral"):
-        path = dataset.points_path(record.id, extractor)
-        if not path.is_file():
-            continue
-        prediction = predict_cloud(model, PointCloud.load(path), calibrated=calibrated,
-                                   scene=dataset.scene_dir(record.id))
-        rows.append({
-            "id": record.id, "morphology": record.morphology,
-            "volume": record.volume, "volume_pred": prediction.volume, "volume_std": prediction.volume_std,
-            "surface_area": record.surface_area, "surface_area_pred": prediction.surface_area,
-            "surface_area_std": prediction.surface_area_std,
-        })
-    for row in rows:
-        for target in TARGETS:
-            row[f"{target}_rel_error"] = abs(row[f"{target}_pred"] - row[target]) / row[target]
-    return rows
-
-
-def calibration_factors(rows: list[dict[str, Any]]) -> dict[str, float]:
-    """One temperature per target: scales σ so that 90 % of validation truths fall in μ ± 1.645σ."""
-    factors = {}
-    for target in TARGETS:
-        z = np.array([abs(r[f"{target}_pred"] - r[target]) / max(r[f"{target}_std"], 1e-12) for r in rows])
-        factors[target] = float(np.quantile(z, 0.9) / Z_90) if len(z) else 1.0
-    return factors
-
-
-def write_predictions(path: Path, rows: list[dict[str, Any]], calibration: dict[str, float] | None = None) -> None:
-    """predictions.csv: id, ground truth, prediction, std, relative error per target."""
-    import io
-
-    columns = ["id", "morphology"] + [
-        f"{t}{suffix}" for t in TARGETS for suffix in ("", "_pred", "_std", "_rel_error")
-    ]
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n", extrasaction="ignore")
-    writer.writeheader()
-    for row in rows:
-        out = dict(row)
-        if calibration:
-            for t in TARGETS:
-                out[f"{t}_std"] = row[f"{t}_std"] * calibration[t]
-        writer.writerow(out)
-    write_text(path, buffer.getvalue())

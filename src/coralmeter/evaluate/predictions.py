@@ -1,0 +1,89 @@
+"""Predictions of a model on a dataset split, their σ calibration and ``predictions.csv``."""
+
+from __future__ import annotations
+
+import csv
+import io
+import logging
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from coralmeter.extract.base import PointCloud
+from coralmeter.inference import LoadedModel, Prediction, predict_cloud
+from coralmeter.inputs import TARGETS, Z_90
+from coralmeter.io.atomic import write_text
+from coralmeter.io.dataset import CoralRecord, Dataset
+from coralmeter.io.scene import load_scene
+from coralmeter.models.descriptors import DescriptorCache
+
+log = logging.getLogger(__name__)
+
+PREDICTION_COLUMNS = ["id", "morphology"] + [f"{t}{suffix}" for t in TARGETS for suffix in ("", "_pred", "_std", "_rel_error")]
+"""Columns of ``predictions.csv``."""
+
+
+def prediction_row(record: CoralRecord, prediction: Prediction) -> dict[str, Any]:
+    """One coral's ground truth beside its prediction, with the relative errors."""
+    row: dict[str, Any] = {"id": record.id, "morphology": record.morphology}
+    for target in TARGETS:
+        truth, predicted = getattr(record, target), getattr(prediction, target)
+        row.update({target: truth, f"{target}_pred": predicted, f"{target}_std": getattr(prediction, f"{target}_std"),
+                    f"{target}_rel_error": abs(predicted - truth) / truth})
+    return row
+
+
+def predict_split(model: LoadedModel, dataset_root: str | Path, split: str, calibrated: bool = True,
+                  extractor: str | None = None, force: bool = False, progress: bool = False) -> list[dict[str, Any]]:
+    """Predict every coral of a split that has points; one :func:`prediction_row` per coral.
+
+    Each cloud is checked against the model's recipe (a user error naming the differing
+    fields, or with ``force`` a warning); each scene whose capture differs from the training
+    scenes' is logged. Descriptors are cached in ``corals/<id>/descriptors/``.
+    """
+    from tqdm.auto import tqdm
+
+    dataset = Dataset(dataset_root).require()
+    extractor = extractor or model.recipe.extractor
+    rows, shifted = [], []
+    for record in tqdm(dataset.records(split), desc=f"predict {split}", disable=not progress, unit="coral"):
+        path = dataset.points_path(record.id, extractor)
+        if not path.is_file():
+            continue
+        cloud = PointCloud.load(path)
+        model.recipe.check_cloud(cloud, str(path), force=force)
+        scene = load_scene(dataset.scene_dir(record.id))
+        differences = model.recipe.scene_differences(scene)
+        if differences:
+            shifted.append(f"{record.id} ({'; '.join(differences)})")
+        prediction = predict_cloud(model, cloud, calibrated=calibrated, scene=scene,
+                                   cache=DescriptorCache(dataset.descriptors_path(record.id, extractor)))
+        rows.append(prediction_row(record, prediction))
+    if shifted:
+        log.warning("%d of %d scenes were captured otherwise than the model's training scenes, e.g. %s",
+                    len(shifted), len(rows), shifted[0])
+    return rows
+
+
+def calibration_factors(rows: list[dict[str, Any]]) -> dict[str, float]:
+    """One temperature per target: scales σ so that 90 % of validation truths fall in μ ± 1.645σ."""
+    factors = {}
+    for target in TARGETS:
+        z = np.array([abs(r[f"{target}_pred"] - r[target]) / max(r[f"{target}_std"], 1e-12) for r in rows])
+        factors[target] = float(np.quantile(z, 0.9) / Z_90) if len(z) else 1.0
+    return factors
+
+
+def write_predictions(path: Path, rows: list[dict[str, Any]], calibration: dict[str, float] | None = None) -> None:
+    """predictions.csv (:data:`PREDICTION_COLUMNS`), written atomically; ``calibration`` scales σ."""
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=PREDICTION_COLUMNS, lineterminator="\n", extrasaction="ignore")
+    writer.writeheader()
+    for row in rows:
+        out = dict(row)
+        if calibration:
+            for t in TARGETS:
+                out[f"{t}_std"] = row[f"{t}_std"] * calibration[t]
+        writer.writerow(out)
+    write_text(path, buffer.getvalue())
