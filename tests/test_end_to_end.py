@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import shutil
 
 import pytest
 
@@ -79,6 +80,24 @@ def test_pipeline_end_to_end(small_dataset, tmp_path, capsys):
 
     assert main(["predict", str(scene), "--checkpoint", str(result.weights), "--extractor", "carve"]) == 2
     assert "trained on 'depth'" in capsys.readouterr().err
+
+    # the paper's filtering step on the train split: worst corals flagged, the rest kept
+    kept_path = tmp_path / "kept.txt"
+    assert main(["filter", "--run", str(tmp_path / "run"), "--dataset", str(small_dataset), "--out", str(kept_path)]) == 0
+    kept = kept_path.read_text().split()
+    flagged = (tmp_path / "kept.flagged.csv").read_text().splitlines()[1:]
+    assert len(kept) + len(flagged) == SPLITS.count("train") and 1 <= len(flagged) < 4
+    assert all("relative" in line or "absolute" in line for line in flagged)
+
+    # clouds made without the noise model are refused by name, and measured with --force
+    clean = tmp_path / "clean"
+    shutil.copytree(small_dataset, clean, ignore=shutil.ignore_patterns("points", "descriptors"))
+    extract_dataset(clean, "depth", progress=False)
+    capsys.readouterr()
+    assert main(["evaluate", "--dataset", str(clean), "--checkpoint", str(result.weights), "--out", str(tmp_path / "e2")]) == 2
+    assert "extractor_options.noise: model True, input False" in capsys.readouterr().err
+    assert main(["evaluate", "--dataset", str(clean), "--checkpoint", str(result.weights), "--out", str(tmp_path / "e2"),
+                 "--force"]) == 0
 
 
 def test_training_resumes_from_a_checkpoint(small_dataset, tmp_path):

@@ -281,7 +281,8 @@ def main(argv: list[str] | None = None) -> int:
         args.remove("--debug")
     logging.basicConfig(level=logging.DEBUG if debug else logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
-        tyro.extras.subcommand_cli_from_dict(commands(args), args=args, prog="coralmeter",
+        subcommands = commands(args)
+        tyro.extras.subcommand_cli_from_dict(subcommands, args=args, prog="coralmeter",
                                              description="Coral volume and surface area from sparse multi-view images.")
     except CoralmeterError as error:
         if debug:

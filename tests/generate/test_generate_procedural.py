@@ -1,6 +1,8 @@
 """Procedural corals: watertight, normalised, coloured, deterministic, with trustworthy ground truth."""
 
 import io
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,9 +16,11 @@ FORMS = list(MORPHOLOGIES)
 DEFAULT_RESOLUTION = GenerateConfig().resolution
 
 
-def test_at_least_seven_growth_forms():
-    assert len(FORMS) >= 7
-    assert GENERATORS["procedural"]().morphologies == tuple(FORMS)
+def test_at_least_seven_growth_forms_each_in_the_readme():
+    assert len(set(FORMS)) >= 7
+    readme = (Path(__file__).parents[2] / "README.md").read_text()
+    documented = re.findall(r"^\| (\w+) \| ", readme.split("| form | what it is |")[1].split("\n\n")[0], flags=re.M)
+    assert documented == FORMS
 
 
 def reloaded(mesh: trimesh.Trimesh) -> trimesh.Trimesh:

@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from coralmeter.errors import CoralmeterError
-
+from coralmeter.models.base import RegressionHead
 from coralmeter.models.dgcnn import DGCNNConfig
 from coralmeter.models.regressor import CoralRegressor, build_regressor, soft_clamp
 
@@ -78,3 +78,29 @@ def test_build_regressor_from_flat_settings(backbone):
     model = build_regressor(settings, in_channels=3)
     assert model.config.in_channels == 3 and model.config.embedding_dim == 16 and model.shared_backbone
     assert model(torch.rand(1, 32, 4))["surface_area"][0].shape == (1,)
+
+
+def test_soft_clamp_gradcheck_float64():
+    x = torch.linspace(-20.0, 20.0, 41, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(lambda t: soft_clamp(t, -12.0, 8.0), (x,))
+
+
+def test_regression_head_gradcheck_float64():
+    torch.manual_seed(0)
+    head = RegressionHead(6, hidden=(5, 4), dropout=0.0).double()
+    feature = torch.rand(3, 6, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(head, (feature,))
+
+
+def test_regressor_gradcheck_float64_through_the_descriptors():
+    torch.manual_seed(0)
+    model = CoralRegressor("dgcnn", SMALL, n_descriptors=3, descriptor_dim=4).double().eval()
+    x = torch.rand(1, 12, 4, dtype=torch.float64)
+    descriptors = torch.rand(1, 3, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(lambda d: model(x, d)["volume"][0], (descriptors,))
+
+
+def test_regressor_needs_the_descriptors_it_was_built_for():
+    model = CoralRegressor("dgcnn", SMALL, n_descriptors=3)
+    with pytest.raises(ValueError, match="needs \\(B, 3\\) descriptors"):
+        model(torch.rand(1, 12, 4))

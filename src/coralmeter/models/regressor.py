@@ -49,7 +49,9 @@ def soft_clamp(x: Tensor, low: float, high: float) -> Tensor:
         - x: any
         - output: same as x
     """
-    return low + F.softplus(x - low) - F.softplus(x - high)
+    # softplus turns linear above its threshold; at the default (20) that step is exp(-20), a
+    # visible jump in float64 gradient checks, at 50 it is below float64 resolution
+    return low + F.softplus(x - low, threshold=50.0) - F.softplus(x - high, threshold=50.0)
 
 
 class CoralRegressor(nn.Module):
