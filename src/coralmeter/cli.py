@@ -80,7 +80,7 @@ def render(dataset: Path, config: Annotated[RenderConfig, Flat] = RenderConfig()
     """
     from coralmeter.render import render_dataset
 
-    done = render_dataset(dataset, config.validate(), workers=workers, launcher=launcher)
+    done = render_dataset(dataset, config, workers=workers, launcher=launcher)
     print(f"rendered {len(done)} corals in {dataset}")
 
 

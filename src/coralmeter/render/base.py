@@ -6,7 +6,6 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from coralmeter.errors import CoralmeterError
-from coralmeter.render.cameras import LAYOUTS
 
 DEPTH_BACKENDS: tuple[str, ...] = ("raycast", "vtk")
 """Ways to compute masks and depth: exact ray casting (Embree) or VTK's z-buffer."""
@@ -68,18 +67,12 @@ class RenderConfig:
     seed: int = 0
     """Global seed, combined with each coral's seed."""
 
-    @property
-    def view_count(self) -> int:
-        """The number of views, with the layout's default filled in."""
-        return self.views if self.views is not None else LAYOUTS[self.layout].default_views
-
     def validate(self) -> "RenderConfig":
         """Check the values and return self.
 
         Raises:
             CoralmeterError: naming the first bad value and the valid choices.
         """
-        LAYOUTS.check(self.layout)
         if self.views is not None and self.views < 1:
             raise CoralmeterError(f"--views must be at least 1, got {self.views}")
         if self.width < 2 or self.height < 2:

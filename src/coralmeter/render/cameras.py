@@ -133,6 +133,16 @@ def _angle(first: np.ndarray, second: np.ndarray) -> float:
     return float(np.arccos(np.clip(cosine, -1.0, 1.0)))
 
 
+def checked(config: RenderConfig) -> RenderConfig:
+    """``config`` after its own checks and a check of its layout's name (the layouts live here).
+
+    Raises:
+        CoralmeterError: naming the first bad value and the valid choices.
+    """
+    LAYOUTS.check(config.layout)
+    return config.validate()
+
+
 def make_cameras(config: RenderConfig, centre: np.ndarray, radius: float, rng: np.random.Generator) -> list[Camera]:
     """Cameras of ``config.layout`` around a bounding sphere, each with the whole sphere in frame.
 
@@ -150,10 +160,10 @@ def make_cameras(config: RenderConfig, centre: np.ndarray, radius: float, rng: n
     Returns:
         One camera per view, principal point at the image centre, square pixels.
     """
-    config.validate()
+    checked(config)
     if not radius > 0:
         raise CoralmeterError(f"the mesh has no extent (bounding radius {radius}): check the mesh file")
-    views = config.view_count
+    views = config.views if config.views is not None else LAYOUTS[config.layout].default_views
     centre = np.asarray(centre, dtype=np.float64)
     directions = LAYOUTS[config.layout].directions(config, views, rng)
     if config.fov_per == "coral":

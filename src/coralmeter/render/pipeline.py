@@ -19,7 +19,7 @@ from coralmeter.io.dataset import Dataset
 from coralmeter.io.scene import RENDER_KEY, Camera, save_npy, save_png, write_transforms
 from coralmeter.parallel import run_tasks
 from coralmeter.render.base import RenderConfig
-from coralmeter.render.cameras import bounding_sphere, make_cameras
+from coralmeter.render.cameras import bounding_sphere, checked, make_cameras
 
 if TYPE_CHECKING:
     from coralmeter.render.rasterise import VtkRenderer
@@ -89,7 +89,7 @@ def render_scene(mesh: trimesh.Trimesh | str | Path, scene_dir: str | Path, conf
     Raises:
         CoralmeterError: on bad settings or an unreadable mesh.
     """
-    config.validate()
+    checked(config)
     mesh = load_mesh(mesh)
     camera_seed, light_seed = _seed_sequence(config.seed, seed).spawn(2)
     centre, radius = bounding_sphere(mesh.vertices)
@@ -185,7 +185,7 @@ def render_dataset(dataset_root: str | Path, config: RenderConfig, workers: int 
     Raises:
         CoralmeterError: on bad settings, a missing dataset or a coral without a mesh.
     """
-    config.validate()
+    checked(config)
     dataset = Dataset(dataset_root).require()
     records = dataset.records()
     tasks = []
