@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-TARGETS = ("volume", "surface_area")
+from coralmeter.inputs import TARGETS
 
 
 def main() -> None:

@@ -15,16 +15,18 @@ import logging
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import torch
 from PIL import Image
 
 from coralmeter.errors import CoralmeterError, MissingExtraError
 from coralmeter.extract.base import ExtractOptions, PointCloud, finish_cloud
 from coralmeter.extract.depth import _pick_frames
 from coralmeter.io.scene import Frame, load_scene
+
+if TYPE_CHECKING:
+    import torch
 
 logger = logging.getLogger(__name__)
 
@@ -79,6 +81,8 @@ def extract_vggt(scene_dir: str | Path, options: VGGTOptions | None = None, mode
         MissingExtraError: when ``vggt`` is not installed and no model is given.
         CoralmeterError: for missing weights, images or masks of the wrong kind.
     """
+    import torch
+
     options = options or VGGTOptions()
     options.validate()
     started = time.perf_counter()
@@ -123,6 +127,8 @@ def load_vggt(weights: str | None, repo_id: str, device: str) -> torch.nn.Module
         MissingExtraError: when ``vggt`` is not installed.
         CoralmeterError: when the weights are not found locally.
     """
+    import torch
+
     try:
         from vggt.models.vggt import VGGT
     except ImportError as error:
@@ -225,6 +231,8 @@ def _crop(array: np.ndarray) -> np.ndarray:
 
 
 def _device(name: str) -> torch.device:
+    import torch
+
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     if name.startswith("cuda") and not torch.cuda.is_available():
@@ -250,6 +258,8 @@ def _masks(frames: list[Frame], shape: torch.Size) -> np.ndarray | None:
 
 def _forward(model: Any, images: torch.Tensor, device: torch.device) -> dict[str, np.ndarray]:
     """One VGGT pass; returns world_points (S, H, W, 3), world_points_conf (S, H, W), pose_enc (S, 9)."""
+    import torch
+
     if device.type == "cuda":
         dtype = torch.bfloat16 if torch.cuda.get_device_capability(device)[0] >= 8 else torch.float16
     else:
@@ -293,6 +303,8 @@ def _run_chunks(model: Any, images: torch.Tensor, device: torch.device, chunk_si
 
 def _cameras(pose_enc: np.ndarray | None, shape: torch.Size) -> tuple[list, list] | None:
     """VGGT's extrinsics (S, 3, 4) and intrinsics (S, 3, 3) via ``pose_encoding_to_extri_intri``."""
+    import torch
+
     if pose_enc is None:
         return None
     try:
