@@ -68,7 +68,8 @@ def import_mesh(files: Positional[list[Path]], dataset: Path, cap_base: bool = F
         print(f"{record.id}: volume {record.volume:.5g}, surface area {record.surface_area:.5g} (bbox max side = 1)")
 
 
-def render(dataset: Path, config: Annotated[RenderConfig, Flat] = RenderConfig(), workers: int = 1,
+def render(dataset: Path, config: Annotated[RenderConfig, Flat, tyro.conf.FlagCreatePairsOff] = RenderConfig(),
+           workers: int = 1,
            launcher: Launcher = "local") -> None:
     """Render every coral of a dataset that has no scene yet (the paper's cameras and lights).
 

@@ -64,6 +64,7 @@ def run_demo(out: str | Path, count: int = 7, seed: int = 900_000, width: int = 
             f"{prediction.surface_area:8.3f} ± {prediction.surface_area_std:7.3f}   "
             f"{prediction.volume * length_cm**3:7.1f} cm³ {prediction.surface_area * length_cm**2:7.1f} cm²"
         )
+        lines += [f"{'':12s} warning ({w['code']}): {w['message']}" for w in prediction.warnings]
     write_predictions(out / "predictions.csv", rows)
     plot_all(rows, out, MAGNITUDE_THRESHOLDS)
     volume_mape = 100 * np.mean([r["volume_rel_error"] for r in rows])
