@@ -69,12 +69,12 @@ def test_pipeline_end_to_end(small_dataset, tmp_path, capsys):
     answer = json.loads(capsys.readouterr().out)
     assert set(answer) == {"volume", "volume_std", "surface_area", "surface_area_std", "units", "extractor",
                            "n_points", "checkpoint", "warnings"}
-    assert answer["warnings"] == []
+    assert "scale_unknown" in [w["code"] for w in answer["warnings"]]
     assert answer["units"] == "normalized" and answer["volume"] > 0 and answer["surface_area_std"] > 0
 
     assert main(["predict", str(scene), "--checkpoint", str(result.weights), "--json", "--max-dimension", "10cm"]) == 0
     absolute = json.loads(capsys.readouterr().out)
-    assert absolute["units"] == "cm"
+    assert absolute["units"] == "cm" and "scale_unknown" not in [w["code"] for w in absolute["warnings"]]
     assert absolute["volume"] == pytest.approx(answer["volume"] * 1000, rel=1e-6)
     assert absolute["surface_area"] == pytest.approx(answer["surface_area"] * 100, rel=1e-6)
 

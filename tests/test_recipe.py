@@ -105,12 +105,13 @@ def test_the_shipped_model_measures_a_small_scene_and_says_how_it_differs(blob_s
     assert result.units == "cm" and np.isfinite([result.volume, result.surface_area]).all()
     assert result.volume > 0 and result.volume_std > 0 and result.surface_area > 0
     codes = [w["code"] for w in result.warnings]
-    assert codes == ["capture_differs"]
-    assert "render.views: model 30, input 8" in result.warnings[0]["message"]
+    assert codes == ["few_views", "capture_differs", "out_of_range"]  # a 64x48 blob is like no training capture
+    assert "8 views, against 30" in result.warnings[0]["message"]
+    assert "render.views: model 30, input 8" in result.warnings[1]["message"]
 
 
 def test_predict_refuses_another_extractor_unless_forced(blob_scene):
     with pytest.raises(CoralmeterError, match="trained on 'depth' clouds; 'carve'"):
         predict_scene(blob_scene, model=load_model(), extractor="carve")
     result, _ = predict_scene(blob_scene, model=load_model(), extractor="carve", force=True)
-    assert [w["code"] for w in result.warnings][0] == "extractor_forced"
+    assert "extractor_forced" in [w["code"] for w in result.warnings]

@@ -176,6 +176,8 @@ def evaluate(dataset: Path, out: Path, checkpoint: Optional[Path] = None,
         m = metrics[target]
         print(f"{target:13s} MAPE {m['mape_mean']:6.2f} % (median {m['mape_median']:.2f} %)  MAE {m['mae']:.4g}  "
               f"RMSE {m['rmse']:.4g}  90% coverage {m['coverage_90']:.2f}  n={m['n']}")
+    if metrics["warnings"]:
+        print("warnings: " + ", ".join(f"{code} ×{count}" for code, count in metrics["warnings"].items()))
     print(f"written to {out}")
 
 
@@ -289,6 +291,13 @@ def main(argv: list[str] | None = None) -> int:
         if debug:
             raise
         print(f"coralmeter: error: {error}", file=sys.stderr)
+        return 2
+    except OSError as error:
+        if debug:
+            raise
+        where = f" {error.filename}" if error.filename else ""
+        print(f"coralmeter: error: cannot use{where}: {error.strerror or error}: check the path and its permissions",
+              file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("coralmeter: interrupted", file=sys.stderr)

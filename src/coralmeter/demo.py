@@ -57,14 +57,16 @@ def run_demo(out: str | Path, count: int = 7, seed: int = 900_000, width: int = 
     for record in records:
         prediction, timing = predict_scene(dataset.scene_dir(record.id), model=model)
         predict_seconds.append(timing["extract_s"] + timing["predict_s"])
-        rows.append(prediction_row(record, prediction))
+        rows.append(prediction_row(record, prediction, prediction.warnings))
         lines.append(
             f"{record.id:12s} {record.morphology:12s} {record.volume:13.4f} "
             f"{prediction.volume:10.4f} ± {prediction.volume_std:7.4f}   {record.surface_area:11.3f} "
             f"{prediction.surface_area:8.3f} ± {prediction.surface_area_std:7.3f}   "
             f"{prediction.volume * length_cm**3:7.1f} cm³ {prediction.surface_area * length_cm**2:7.1f} cm²"
         )
-        lines += [f"{'':12s} warning ({w['code']}): {w['message']}" for w in prediction.warnings]
+        # the demo's corals are in normalised units by construction; the scale is the column above
+        lines += [f"{'':12s} warning ({w['code']}): {w['message']}" for w in prediction.warnings
+                  if w["code"] != "scale_unknown"]
     write_predictions(out / "predictions.csv", rows)
     plot_all(rows, out, MAGNITUDE_THRESHOLDS)
     volume_mape = 100 * np.mean([r["volume_rel_error"] for r in rows])

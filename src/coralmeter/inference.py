@@ -174,6 +174,9 @@ class Prediction:
     surface_area: float
     surface_area_std: float
     n_points: int
+    descriptors_out_of_range: int = 0
+    """How many of the cloud's descriptors lie beyond the training range (where the model clamps them)."""
+    n_descriptors: int = 0
 
 
 @torch.no_grad()
@@ -202,7 +205,9 @@ def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: 
         for code in range(passes)
     ])
     descriptors = model_descriptors(model.settings, cloud, scene, cache)
+    outside = 0
     if descriptors is not None:
+        outside = model.network.descriptors_out_of_range(torch.from_numpy(descriptors))
         descriptors = torch.from_numpy(np.repeat(descriptors[None], passes, axis=0))
     outputs = model.network(torch.from_numpy(batch), descriptors)
     values: dict[str, float] = {}
@@ -212,4 +217,5 @@ def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: 
         factor = model.calibration[target] if calibrated else 1.0
         values[target] = float(mu.mean())
         values[f"{target}_std"] = float(np.sqrt(variance)) * factor
-    return Prediction(n_points=len(cloud), **values)
+    return Prediction(n_points=len(cloud), descriptors_out_of_range=outside,
+                      n_descriptors=0 if descriptors is None else int(descriptors.shape[-1]), **values)

@@ -10,6 +10,7 @@ from pathlib import Path
 from coralmeter.errors import CoralmeterError
 from coralmeter.inference import LoadedModel, load_model, predict_cloud
 from coralmeter.models.descriptors import DescriptorCache
+from coralmeter.trust import capture_warnings, result_warnings, warning
 from coralmeter.units import parse_length_cm
 
 @dataclass
@@ -70,33 +71,26 @@ def predict_scene(scene: str | Path, checkpoint: str | Path | None = None, extra
     model = model or load_model(checkpoint)
     recipe = model.recipe
     extractor = extractor or recipe.extractor
-    warnings = []
-    if extractor != recipe.extractor:
-        if not force:
-            raise CoralmeterError(
-                f"this model was trained on {recipe.extractor!r} clouds; {extractor!r} clouds would give wrong numbers: "
-                f"use --extractor {recipe.extractor}, a checkpoint trained on {extractor}, or --force")
-        warnings.append(_warning("extractor_forced", f"the model was trained on {recipe.extractor!r} clouds, "
-                                                     f"not {extractor!r}: expect biased numbers"))
+    if extractor != recipe.extractor and not force:
+        raise CoralmeterError(
+            f"this model was trained on {recipe.extractor!r} clouds; {extractor!r} clouds would give wrong numbers: "
+            f"use --extractor {recipe.extractor}, a checkpoint trained on {extractor}, or --force")
+    warnings = capture_warnings(scene_info, recipe, needs_masks=True)
     started = time.perf_counter()
     options = dict(recipe.extractor_options) if extractor == recipe.extractor else {}
     options.update(extractor_options or {})
     cloud = extract_scene(scene, extractor, **options)
     extracted = time.perf_counter()
     if extractor == recipe.extractor:
-        differences = recipe.check_cloud(cloud, f"the cloud of {scene}", force=force)
-        if differences:
-            warnings.append(_warning("recipe_mismatch", "the cloud differs from the training clouds: " + "; ".join(differences)))
-    differences = recipe.scene_differences(scene_info)
-    if differences:
-        warnings.append(_warning("capture_differs", "the scene was captured otherwise than the training scenes: "
-                                 + "; ".join(differences)))
-    if not model.calibrated:
-        warnings.append(_warning("sigma_uncalibrated", "the checkpoint has no σ calibration: σ is the network's own"))
+        recipe.check_cloud(cloud, f"the cloud of {scene}", force=force)
     normalised = predict_cloud(model, cloud, scene=scene_info, cache=_cache_for(cache_dir, Path(scene), extractor))
     predicted = time.perf_counter()
+    warnings += result_warnings(recipe, scene_info, cloud, normalised, model.calibrated)
     if length_cm is None and scene_info.unit_cm is not None:
         length_cm = cloud.scale * scene_info.unit_cm
+    if length_cm is None:
+        warnings.append(warning("scale_unknown", "no length given: the numbers are for the colony scaled to a largest "
+                                                 "extent of 1; pass --max-dimension (e.g. 12.5cm) for cm³ and cm²"))
     factor_volume = length_cm**3 if length_cm else 1.0
     factor_area = length_cm**2 if length_cm else 1.0
     result = ScenePrediction(
@@ -109,10 +103,6 @@ def predict_scene(scene: str | Path, checkpoint: str | Path | None = None, extra
     return result, {"extract_s": extracted - started, "predict_s": predicted - extracted, "length_cm": length_cm}
 
 
-def _warning(code: str, message: str) -> dict[str, str]:
-    return {"code": code, "message": message}
-
-
 def format_table(prediction: ScenePrediction) -> str:
     """A human-readable summary."""
     volume_unit, area_unit = ("cm³", "cm²") if prediction.units == "cm" else ("(bbox max side = 1)", "(bbox max side = 1)")
@@ -121,7 +111,5 @@ def format_table(prediction: ScenePrediction) -> str:
         f"surface area  {prediction.surface_area:12.5g} ± {prediction.surface_area_std:.3g} {area_unit}",
         f"({prediction.n_points} points from the {prediction.extractor} extractor; ± is one σ; model {prediction.checkpoint})",
     ]
-    if prediction.units != "cm":
-        lines.append("pass --max-dimension (e.g. 12.5cm), the colony's largest extent, for cm³ and cm²")
     lines += [f"warning ({w['code']}): {w['message']}" for w in prediction.warnings]
     return "\n".join(lines)

@@ -17,16 +17,19 @@ from coralmeter.io.atomic import write_text
 from coralmeter.io.dataset import CoralRecord, Dataset
 from coralmeter.io.scene import load_scene
 from coralmeter.models.descriptors import DescriptorCache
+from coralmeter.trust import capture_warnings, result_warnings
 
 log = logging.getLogger(__name__)
 
-PREDICTION_COLUMNS = ["id", "morphology"] + [f"{t}{suffix}" for t in TARGETS for suffix in ("", "_pred", "_std", "_rel_error")]
+PREDICTION_COLUMNS = (["id", "morphology"] + [f"{t}{suffix}" for t in TARGETS for suffix in ("", "_pred", "_std", "_rel_error")]
+                      + ["warnings"])
 """Columns of ``predictions.csv``."""
 
 
-def prediction_row(record: CoralRecord, prediction: Prediction) -> dict[str, Any]:
-    """One coral's ground truth beside its prediction, with the relative errors."""
-    row: dict[str, Any] = {"id": record.id, "morphology": record.morphology}
+def prediction_row(record: CoralRecord, prediction: Prediction, warnings: list[dict[str, str]] = ()) -> dict[str, Any]:
+    """One coral's ground truth beside its prediction, with the relative errors and the warning codes."""
+    row: dict[str, Any] = {"id": record.id, "morphology": record.morphology,
+                           "warnings": " ".join(w["code"] for w in warnings)}
     for target in TARGETS:
         truth, predicted = getattr(record, target), getattr(prediction, target)
         row.update({target: truth, f"{target}_pred": predicted, f"{target}_std": getattr(prediction, f"{target}_std"),
@@ -39,17 +42,19 @@ def predict_split(model: LoadedModel, dataset_root: str | Path, split: str, cali
     """Predict every coral of a split that has points; one :func:`prediction_row` per coral.
 
     Each cloud is checked against the model's recipe (a user error naming the differing
-    fields, or with ``force`` a warning); each scene whose capture differs from the training
-    scenes' is logged. Descriptors are cached in ``corals/<id>/descriptors/``.
+    fields, or with ``force`` a warning); each row's ``warnings`` holds the codes ``predict``
+    would give (:mod:`coralmeter.trust`), and scenes captured otherwise than the training
+    scenes are logged. Descriptors are cached in ``corals/<id>/descriptors/``.
     """
     from tqdm.auto import tqdm
 
     dataset = Dataset(dataset_root).require()
     extractor = extractor or model.recipe.extractor
-    rows, shifted = [], []
+    rows, shifted, missing = [], [], []
     for record in tqdm(dataset.records(split), desc=f"predict {split}", disable=not progress, unit="coral"):
         path = dataset.points_path(record.id, extractor)
         if not path.is_file():
+            missing.append(record.id)
             continue
         cloud = PointCloud.load(path)
         model.recipe.check_cloud(cloud, str(path), force=force)
@@ -57,13 +62,27 @@ def predict_split(model: LoadedModel, dataset_root: str | Path, split: str, cali
         differences = model.recipe.scene_differences(scene)
         if differences:
             shifted.append(f"{record.id} ({'; '.join(differences)})")
+        warnings = capture_warnings(scene, model.recipe, needs_masks=True)
         prediction = predict_cloud(model, cloud, calibrated=calibrated, scene=scene,
                                    cache=DescriptorCache(dataset.descriptors_path(record.id, extractor)))
-        rows.append(prediction_row(record, prediction))
+        warnings += result_warnings(model.recipe, scene, cloud, prediction, model.calibrated or not calibrated)
+        rows.append(prediction_row(record, prediction, warnings))
+    if missing and rows:
+        log.warning("%d %s corals of %s have no %s points and were skipped, e.g. %s: run 'coralmeter extract' for them",
+                    len(missing), split, dataset_root, extractor, missing[0])
     if shifted:
         log.warning("%d of %d scenes were captured otherwise than the model's training scenes, e.g. %s",
                     len(shifted), len(rows), shifted[0])
     return rows
+
+
+def warning_counts(rows: list[dict[str, Any]]) -> dict[str, int]:
+    """How many rows carry each warning code."""
+    counts: dict[str, int] = {}
+    for row in rows:
+        for code in str(row.get("warnings", "")).split():
+            counts[code] = counts.get(code, 0) + 1
+    return dict(sorted(counts.items()))
 
 
 def calibration_factors(rows: list[dict[str, Any]]) -> dict[str, float]:

@@ -10,7 +10,7 @@ import numpy as np
 from coralmeter.errors import CoralmeterError
 from coralmeter.evaluate.metrics import MAGNITUDE_THRESHOLDS, regression_metrics
 from coralmeter.evaluate.plots import plot_all
-from coralmeter.evaluate.predictions import predict_split, write_predictions
+from coralmeter.evaluate.predictions import predict_split, warning_counts, write_predictions
 from coralmeter.inference import load_model
 from coralmeter.inputs import TARGETS
 from coralmeter.io.atomic import write_json
@@ -44,15 +44,19 @@ def evaluate(dataset_root: str | Path, out: str | Path, checkpoint: str | Path |
         )
     rows = predict_split(model, dataset_root, split, extractor=extractor, force=force, progress=progress)
     if not rows:
-        raise CoralmeterError(f"no {split} corals in {dataset_root} have {extractor} points: run 'coralmeter extract' first")
+        which = "corals" if split == "all" else f"{split} corals"
+        raise CoralmeterError(f"no {which} in {dataset_root} have {extractor} points: run 'coralmeter extract' first")
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise CoralmeterError(f"--out {out} is a file: give a folder for the metrics, predictions and plots")
     out.mkdir(parents=True, exist_ok=True)
     metrics: dict[str, Any] = {}
     for target in TARGETS:
         truth = np.array([r[target] for r in rows])
         metrics[target] = regression_metrics(truth, np.array([r[f"{target}_pred"] for r in rows]),
                                              np.array([r[f"{target}_std"] for r in rows]))
-    metrics.update(checkpoint=model.source, dataset=str(dataset_root), split=split, extractor=extractor)
+    metrics.update(checkpoint=model.source, dataset=str(dataset_root), split=split, extractor=extractor,
+                   warnings=warning_counts(rows))
     write_json(out / "metrics.json", metrics)
     write_predictions(out / "predictions.csv", rows)
     if plots:

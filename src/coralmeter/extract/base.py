@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import logging
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Literal
@@ -65,10 +66,20 @@ class PointCloud:
         path = Path(path)
         if not path.is_file():
             raise CoralmeterError(f"no point cloud at {path}: run 'coralmeter extract' first")
-        with np.load(path, allow_pickle=False) as data:
-            meta = json.loads(str(data["meta"])) if "meta" in data else {}
-            return cls(points=data["points"], confidence=data["confidence"], centre=data["centre"],
-                       scale=float(data["scale"]), meta=meta)
+        redo = f"delete it and run 'coralmeter extract' again"
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                meta = json.loads(str(data["meta"])) if "meta" in data else {}
+                cloud = cls(points=data["points"], confidence=data["confidence"], centre=data["centre"],
+                            scale=float(data["scale"]), meta=meta)
+        except KeyError as error:
+            raise CoralmeterError(f"{path} lacks {error} of a point cloud: {redo}") from error
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as error:
+            raise CoralmeterError(f"{path} is not a readable point cloud ({type(error).__name__}): {redo}") from error
+        if not (np.isfinite(cloud.points).all() and np.isfinite(cloud.confidence).all()
+                and np.isfinite(cloud.centre).all() and np.isfinite(cloud.scale) and cloud.scale > 0):
+            raise CoralmeterError(f"{path} holds NaN or infinite points, or a scale that is not positive: {redo}")
+        return cloud
 
 
 Extractor = Callable[..., PointCloud]

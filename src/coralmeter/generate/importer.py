@@ -84,10 +84,14 @@ def prepare_mesh(path: str | Path, cap_base: bool = False) -> tuple[trimesh.Trim
         mesh = trimesh.load(path, force="mesh", process=True)
     except Exception as error:  # trimesh raises many types for unreadable files
         raise CoralmeterError(f"cannot read {path} as a mesh ({type(error).__name__}): export it as PLY, OBJ or STL")
+    if len(mesh.vertices) == 0:
+        raise CoralmeterError(f"{path} holds no mesh (no vertices, no faces): export the colony as PLY, OBJ or STL")
     if len(mesh.faces) == 0:
         raise CoralmeterError(f"{path} has no faces: a point cloud cannot be imported as a mesh")
     mesh.merge_vertices()
     mesh.update_faces(mesh.nondegenerate_faces())
+    if len(mesh.faces) == 0:
+        raise CoralmeterError(f"{path}: every face is degenerate (zero area): the mesh has no surface to import")
     info = {"file": path.name, "scale": float(mesh.extents.max()), "surface_area_open": float(mesh.area), "holes_capped": 0}
     if not mesh.is_watertight:
         if not cap_base:

@@ -127,22 +127,50 @@ class Frame:
     depth_path: Path | None = None
 
     def load_image(self) -> np.ndarray:
-        """(H, W, 3) uint8 RGB."""
+        """(H, W, 3) uint8 RGB.
+
+        Raises:
+            CoralmeterError: naming the file when it is missing, unreadable or not of the camera's size.
+        """
         if self.image_path is None:
             raise CoralmeterError("scene frame has no image: render without --no-rgb")
-        return np.asarray(Image.open(self.image_path).convert("RGB"))
+        return np.asarray(_read_image(self.image_path, "image", self.camera).convert("RGB"))
 
     def load_mask(self) -> np.ndarray:
-        """(H, W) bool, True on the coral."""
+        """(H, W) bool, True on the coral.
+
+        Raises:
+            CoralmeterError: naming the file when it is missing, unreadable or not of the camera's size.
+        """
         if self.mask_path is None:
             raise CoralmeterError("scene frame has no mask_path: give masks in transforms.json")
-        return np.asarray(Image.open(self.mask_path).convert("L")) >= 128
+        return np.asarray(_read_image(self.mask_path, "mask", self.camera).convert("L")) >= 128
 
     def load_depth(self) -> np.ndarray:
-        """(H, W) float32 z-depth, 0 = none."""
+        """(H, W) float32 z-depth, 0 = none.
+
+        Raises:
+            CoralmeterError: naming the file when it is missing or unreadable, not of the
+                camera's size, or holds NaN, infinite or negative depths.
+        """
         if self.depth_path is None:
             raise CoralmeterError("scene frame has no depth_file_path: use an image-based extractor")
-        return np.load(self.depth_path).astype(np.float32)
+        if not self.depth_path.is_file():
+            raise CoralmeterError(f"{self.depth_path}: the depth map is missing: re-render the scene or fix depth_file_path")
+        try:
+            depth = np.load(self.depth_path, allow_pickle=False)
+        except (OSError, ValueError, EOFError) as error:
+            raise CoralmeterError(f"{self.depth_path} is not a readable .npy depth map ({type(error).__name__}): "
+                                  "re-render the scene") from error
+        expected = (self.camera.height, self.camera.width)
+        if depth.shape != expected:
+            raise CoralmeterError(f"{self.depth_path} is {depth.shape[::-1] if depth.ndim == 2 else depth.shape}, "
+                                  f"not the camera's {expected[1]}x{expected[0]}: re-render the scene")
+        depth = depth.astype(np.float32)
+        if not np.isfinite(depth).all() or (depth < 0).any():
+            raise CoralmeterError(f"{self.depth_path} holds NaN, infinite or negative depths: "
+                                  "write 0 where there is no surface")
+        return depth
 
 
 @dataclass
@@ -177,24 +205,36 @@ def load_scene(root: str | Path) -> Scene:
         raise CoralmeterError(f"{root} is not a scene folder: {path.name} is missing (see README, 'Scene folder')")
     try:
         data = json.loads(path.read_text())
-    except json.JSONDecodeError as error:
-        raise CoralmeterError(f"{path} is not valid JSON ({error.msg} at line {error.lineno}): fix or re-export it")
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        detail = f"{error.msg} at line {error.lineno}" if isinstance(error, json.JSONDecodeError) else "not text"
+        raise CoralmeterError(f"{path} is not valid JSON ({detail}): fix or re-export it")
+    if not isinstance(data, dict) or not isinstance(data.get("frames", []), list):
+        raise CoralmeterError(f"{path} is not a transforms.json (an object with a list of frames): see README, 'Scene folder'")
     camera_model = data.get("camera_model", "OPENCV")
     if camera_model not in ("OPENCV", "PINHOLE", "SIMPLE_PINHOLE"):
         raise CoralmeterError(f"{path}: camera_model {camera_model!r} is not supported: undistort the images to PINHOLE first")
     frames = []
     for index, raw in enumerate(data.get("frames", [])):
+        if not isinstance(raw, dict):
+            raise CoralmeterError(f"{path}: frame {index} is not an object with file_path and transform_matrix")
         intrinsics = {}
         for key in _INTRINSIC_KEYS:
             value = raw.get(key, data.get(key))
             if value is None:
                 raise CoralmeterError(f"{path}: frame {index} has no '{key}' (neither per frame nor global)")
-            intrinsics[key] = float(value)
+            try:
+                intrinsics[key] = float(value)
+            except (TypeError, ValueError) as error:
+                raise CoralmeterError(f"{path}: frame {index} '{key}' is {value!r}, not a number") from error
         if "transform_matrix" not in raw:
             raise CoralmeterError(f"{path}: frame {index} has no transform_matrix")
-        matrix = np.asarray(raw["transform_matrix"], dtype=np.float64)
+        try:
+            matrix = np.asarray(raw["transform_matrix"], dtype=np.float64)
+        except (TypeError, ValueError) as error:
+            raise CoralmeterError(f"{path}: frame {index} transform_matrix is not a 4x4 matrix of numbers") from error
         if matrix.shape != (4, 4):
             raise CoralmeterError(f"{path}: frame {index} transform_matrix is {matrix.shape}, not 4x4")
+        _check_camera(path, index, intrinsics, matrix)
         camera = Camera(
             width=int(intrinsics["w"]), height=int(intrinsics["h"]),
             fl_x=intrinsics["fl_x"], fl_y=intrinsics["fl_y"], cx=intrinsics["cx"], cy=intrinsics["cy"],
@@ -210,8 +250,47 @@ def load_scene(root: str | Path) -> Scene:
         raise CoralmeterError(f"{path} has no frames")
     scale = data.get("scale") or {}
     unit_cm = scale.get("unit_cm") if isinstance(scale, dict) else None
+    if unit_cm is not None and not (isinstance(unit_cm, (int, float)) and np.isfinite(unit_cm) and unit_cm > 0):
+        raise CoralmeterError(f"{path}: scale.unit_cm is {unit_cm!r}: give the length of one scene unit in cm (> 0)")
     meta = {key: value for key, value in data.items() if key not in ("frames", "scale", *_INTRINSIC_KEYS)}
     return Scene(root=root, frames=frames, unit_cm=None if unit_cm is None else float(unit_cm), meta=meta)
+
+
+def _read_image(path: Path, what: str, camera: Camera) -> Image.Image:
+    """An image file of a scene, fully read, of the camera's size."""
+    if not path.is_file():
+        raise CoralmeterError(f"{path}: the {what} is missing: add it or fix its path in transforms.json")
+    try:
+        image = Image.open(path)
+        image.load()
+    except (OSError, SyntaxError, ValueError) as error:
+        raise CoralmeterError(f"{path} is not a readable {what} ({type(error).__name__}: {error}): re-export it") from error
+    if image.size != (camera.width, camera.height):
+        raise CoralmeterError(f"{path} is {image.size[0]}x{image.size[1]}, not the camera's "
+                              f"{camera.width}x{camera.height}: give images and masks of the size in transforms.json")
+    return image
+
+
+def _check_camera(path: Path, index: int, intrinsics: dict[str, float], matrix: np.ndarray) -> None:
+    """One-line errors for cameras that cannot be right."""
+    where = f"{path}: frame {index}"
+    if not all(np.isfinite(value) for value in intrinsics.values()):
+        raise CoralmeterError(f"{where} has a NaN or infinite intrinsic: fix w, h, fl_x, fl_y, cx, cy")
+    if intrinsics["w"] < 1 or intrinsics["h"] < 1 or intrinsics["w"] != int(intrinsics["w"]) or intrinsics["h"] != int(intrinsics["h"]):
+        raise CoralmeterError(f"{where}: image size {intrinsics['w']:g}x{intrinsics['h']:g} is not a positive whole number of pixels")
+    if not (intrinsics["fl_x"] > 0 and intrinsics["fl_y"] > 0):
+        raise CoralmeterError(f"{where}: focal lengths must be positive pixels, got fl_x {intrinsics['fl_x']:g}, "
+                              f"fl_y {intrinsics['fl_y']:g}")
+    if not (0 <= intrinsics["cx"] <= intrinsics["w"] and 0 <= intrinsics["cy"] <= intrinsics["h"]):
+        raise CoralmeterError(f"{where}: principal point ({intrinsics['cx']:g}, {intrinsics['cy']:g}) lies outside the "
+                              f"{intrinsics['w']:g}x{intrinsics['h']:g} image: cx, cy are pixels from the top-left corner")
+    if not np.isfinite(matrix).all():
+        raise CoralmeterError(f"{where} transform_matrix holds NaN or infinite values")
+    rotation = matrix[:3, :3]
+    if (not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-3) or abs(np.linalg.det(rotation) - 1.0) > 1e-3
+            or not np.allclose(matrix[3], [0.0, 0.0, 0.0, 1.0], atol=1e-6)):
+        raise CoralmeterError(f"{where} transform_matrix is not a rigid camera-to-world transform (rotation and "
+                              "translation, last row 0 0 0 1): scale the scene through \"scale\", not the cameras")
 
 
 def _resolve(root: Path, relative: str | None) -> Path | None:

@@ -120,6 +120,15 @@ class CoralRegressor(nn.Module):
         self.descriptor_mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
         self.descriptor_std.copy_(torch.as_tensor(std, dtype=torch.float32).clamp_min(1e-3))
 
+    def descriptors_out_of_range(self, descriptors: Tensor) -> int:
+        """How many descriptor values lie beyond ±``DESCRIPTOR_CLAMP`` training σ (where they are clamped).
+
+        Shape:
+            - descriptors: (n_descriptors,) or (B, n_descriptors)
+        """
+        standard = (descriptors - self.descriptor_mean) / self.descriptor_std
+        return int((standard.abs() > DESCRIPTOR_CLAMP).sum())
+
     def forward(self, x: Tensor, descriptors: Tensor | None = None) -> dict[str, tuple[Tensor, Tensor]]:
         """Mean and log variance of each target, in linear space.
 

@@ -1,0 +1,136 @@
+"""Reasons to doubt a measurement: the checks behind ``predict``'s ``warnings`` and its refusals.
+
+Each warning is ``{"code": ..., "message": ...}`` with a stable short code:
+
+| code | when |
+|---|---|
+| ``few_views`` | fewer than half the views of the model's training scenes (photographs: fewer than 12) |
+| ``masks_empty`` | some views' masks show no coral |
+| ``mask_full`` | some masks cover the whole image: the colony is cut by the frame, or the mask is wrong |
+| ``extractor_forced`` | the cloud comes from another extractor than the model was trained on |
+| ``recipe_mismatch`` | the cloud was extracted with other options than the training clouds |
+| ``capture_differs`` | the scene was captured otherwise than the training scenes (render settings) |
+| ``points_filtered`` | most points were dropped as outliers before the colony's size was measured |
+| ``out_of_range`` | descriptors of the capture lie beyond the training set's range (clamped at ±5σ) |
+| ``sigma_uncalibrated`` | the checkpoint's σ was never calibrated |
+| ``scale_unknown`` | no length was given: the answer is in normalised units |
+
+A scene with fewer than :data:`MIN_VIEWS` views, or whose masks show the colony in none of
+them, is refused instead (:class:`~coralmeter.errors.CoralmeterError`).
+"""
+
+from __future__ import annotations
+
+from coralmeter.errors import CoralmeterError
+from coralmeter.extract.base import PointCloud
+from coralmeter.inference import Prediction
+from coralmeter.io.scene import Scene
+from coralmeter.recipe import InputRecipe, capture_kind
+
+MIN_VIEWS = 3
+"""Fewer views than this are refused: no extractor can place a colony's surface from them."""
+FEW_VIEWS_SHARE = 0.5
+"""A scene with fewer than this share of the training scenes' views gets ``few_views``."""
+PHOTO_FEW_VIEWS = 12
+"""A photographed scene with fewer views than this gets ``few_views``."""
+OUTLIER_SHARE = 0.5
+"""Share of a cloud's points dropped from its bounding box above which ``points_filtered`` is raised."""
+FULL_MASK_SHARE = 0.99
+"""A mask covering more than this share of its image is ``mask_full``."""
+
+WarningEntry = dict[str, str]
+"""``{"code": ..., "message": ...}``."""
+
+
+def warning(code: str, message: str) -> WarningEntry:
+    """One entry of ``predict``'s ``warnings``."""
+    return {"code": code, "message": message}
+
+
+def capture_warnings(scene: Scene, recipe: InputRecipe, needs_masks: bool) -> list[WarningEntry]:
+    """Doubts about a scene before anything is extracted from it.
+
+    Args:
+        scene: the scene.
+        recipe: the model's recipe (its training scenes' views).
+        needs_masks: whether the extractor or the model reads the masks (then every mask is
+            read and checked).
+
+    Raises:
+        CoralmeterError: for fewer than :data:`MIN_VIEWS` views, or masks that show the colony
+            in no view, or a broken mask file (named).
+    """
+    views = len(scene.frames)
+    if views < MIN_VIEWS:
+        raise CoralmeterError(f"{scene.root} has {views} view(s): a measurement needs at least {MIN_VIEWS}, "
+                              "and many more (the shipped model was trained on 30) for a trustworthy one")
+    found: list[WarningEntry] = []
+    trained = recipe.render.get("views") if capture_kind(scene) == recipe.capture == "rendered" else None
+    if trained and views < FEW_VIEWS_SHARE * trained:
+        found.append(warning("few_views", f"{views} views, against {trained} in the model's training scenes: "
+                                          "expect larger errors than the model's σ says"))
+    elif trained is None and views < PHOTO_FEW_VIEWS:
+        found.append(warning("few_views", f"{views} views: fewer than {PHOTO_FEW_VIEWS} leave much of the colony unseen"))
+    if needs_masks and all(frame.mask_path is not None for frame in scene.frames):
+        empty, full = [], []
+        for index, frame in enumerate(scene.frames):
+            mask = frame.load_mask()
+            if not mask.any():
+                empty.append(index)
+            elif mask.mean() > FULL_MASK_SHARE:
+                full.append(index)
+        if len(empty) == views:
+            raise CoralmeterError(f"{scene.root}: no view's mask shows the colony (all {views} are empty): "
+                                  "check the masks (255 = coral)")
+        if empty:
+            found.append(warning("masks_empty", f"the masks of {len(empty)} of {views} views are empty "
+                                                f"(views {_list(empty)}): those views add nothing"))
+        if full:
+            found.append(warning("mask_full", f"the masks of {len(full)} of {views} views cover the whole image "
+                                              f"(views {_list(full)}): the colony is cut by the frame, or the masks are wrong"))
+    return found
+
+
+def cloud_warnings(cloud: PointCloud) -> list[WarningEntry]:
+    """Doubts about an extracted cloud."""
+    before = int(cloud.meta.get("n_before_selection", len(cloud)) or 0)
+    outliers = int(cloud.meta.get("n_outliers_for_scale", 0) or 0)
+    if before and outliers > OUTLIER_SHARE * before:
+        return [warning("points_filtered", f"{outliers} of {before} points were outliers to the colony's bounding box: "
+                                           "its size, and so every number, is uncertain")]
+    return []
+
+
+def descriptor_warnings(out_of_range: int, total: int) -> list[WarningEntry]:
+    """Doubts from descriptors beyond the training range (``out_of_range`` of ``total`` values)."""
+    if out_of_range:
+        return [warning("out_of_range", f"{out_of_range} of {total} descriptors of this capture lie beyond the training "
+                                        "set's range: the colony or the capture is unlike any the model learnt from")]
+    return []
+
+
+def result_warnings(recipe: InputRecipe, scene: Scene, cloud: PointCloud, prediction: Prediction,
+                    calibrated: bool) -> list[WarningEntry]:
+    """Doubts about a measurement once made: the cloud and scene against the recipe, the
+    cloud's outliers, descriptors beyond the training range, an uncalibrated σ."""
+    found = []
+    differences = recipe.cloud_differences(cloud)
+    if differences and differences[0].startswith("extractor:"):
+        found.append(warning("extractor_forced", f"the model was trained on {recipe.extractor!r} clouds, not "
+                                                 f"{cloud.meta.get('extractor')!r}: expect biased numbers"))
+    elif differences:
+        found.append(warning("recipe_mismatch", "the cloud differs from the training clouds: " + "; ".join(differences)))
+    differences = recipe.scene_differences(scene)
+    if differences:
+        found.append(warning("capture_differs", "the scene was captured otherwise than the training scenes: "
+                                                + "; ".join(differences)))
+    found += cloud_warnings(cloud)
+    found += descriptor_warnings(prediction.descriptors_out_of_range, prediction.n_descriptors)
+    if not calibrated:
+        found.append(warning("sigma_uncalibrated", "the checkpoint has no σ calibration: σ is the network's own"))
+    return found
+
+
+def _list(indices: list[int], most: int = 8) -> str:
+    shown = ", ".join(str(i) for i in indices[:most])
+    return shown + (", …" if len(indices) > most else "")

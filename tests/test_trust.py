@@ -1,0 +1,88 @@
+"""The warnings of a measurement (coralmeter.trust), each with its stable code."""
+
+import dataclasses
+import json
+import shutil
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from coralmeter.errors import CoralmeterError
+from coralmeter.extract.base import PointCloud
+from coralmeter.inference import Prediction
+from coralmeter.io.scene import load_scene
+from coralmeter.recipe import InputRecipe
+from coralmeter.render import RenderConfig, render_scene
+from coralmeter.trust import capture_warnings, cloud_warnings, descriptor_warnings, result_warnings
+from shapes import lobed_blob
+
+RECIPE = InputRecipe(render={"views": 12, "width": 64})
+
+
+@pytest.fixture(scope="module")
+def scene_dir(tmp_path_factory):
+    root = tmp_path_factory.mktemp("trust")
+    lobed_blob(4).export(root / "blob.ply")
+    render_scene(root / "blob.ply", root / "scene", RenderConfig(width=64, height=48, views=12, no_rgb=True), seed=2)
+    return root / "scene"
+
+
+def _codes(warnings):
+    return [w["code"] for w in warnings]
+
+
+def test_a_capture_like_the_training_ones_raises_nothing(scene_dir):
+    assert capture_warnings(load_scene(scene_dir), RECIPE, needs_masks=True) == []
+
+
+def test_few_views_against_the_training_scenes(scene_dir):
+    scene = load_scene(scene_dir)
+    few = dataclasses.replace(scene, frames=scene.frames[:5])
+    assert _codes(capture_warnings(few, RECIPE, needs_masks=True)) == ["few_views"]
+    assert "5 views, against 12" in capture_warnings(few, RECIPE, True)[0]["message"]
+    assert capture_warnings(dataclasses.replace(scene, frames=scene.frames[:6]), RECIPE, True) == []
+    with pytest.raises(CoralmeterError, match="has 2 view"):
+        capture_warnings(dataclasses.replace(scene, frames=scene.frames[:2]), RECIPE, True)
+
+
+def test_photographs_need_a_dozen_views(scene_dir):
+    scene = load_scene(scene_dir)
+    photos = dataclasses.replace(scene, frames=scene.frames[:8], meta={})
+    assert _codes(capture_warnings(photos, InputRecipe(capture="photos"), True)) == ["few_views"]
+
+
+def test_empty_and_full_masks_are_named(scene_dir, tmp_path):
+    copy = tmp_path / "scene"
+    shutil.copytree(scene_dir, copy)
+    frames = json.loads((copy / "transforms.json").read_text())["frames"]
+    Image.fromarray(np.zeros((48, 64), np.uint8)).save(copy / frames[3]["mask_path"])
+    Image.fromarray(np.full((48, 64), 255, np.uint8)).save(copy / frames[5]["mask_path"])
+    warnings = capture_warnings(load_scene(copy), RECIPE, needs_masks=True)
+    assert _codes(warnings) == ["masks_empty", "mask_full"]
+    assert "(views 3)" in warnings[0]["message"] and "(views 5)" in warnings[1]["message"]
+    assert capture_warnings(load_scene(copy), RECIPE, needs_masks=False) == []
+
+
+def _cloud(outliers, before=1000):
+    return PointCloud(np.zeros((10, 3)), np.ones(10), np.zeros(3), 1.0,
+                      meta={"n_before_selection": before, "n_outliers_for_scale": outliers})
+
+
+def test_clouds_that_lost_most_points_to_outliers():
+    assert cloud_warnings(_cloud(400)) == []
+    assert _codes(cloud_warnings(_cloud(600))) == ["points_filtered"]
+
+
+def test_descriptors_beyond_the_training_range():
+    assert descriptor_warnings(0, 61) == []
+    assert "3 of 61" in descriptor_warnings(3, 61)[0]["message"]
+
+
+def test_result_warnings_name_a_forced_extractor_and_an_uncalibrated_sigma(scene_dir):
+    scene = load_scene(scene_dir)
+    cloud = PointCloud(np.zeros((10, 3)), np.ones(10), np.zeros(3), 1.0, meta={"extractor": "carve", "settings": {}})
+    prediction = Prediction(1.0, 0.1, 1.0, 0.1, 10)
+    recipe = dataclasses.replace(RECIPE, render={})
+    assert _codes(result_warnings(recipe, scene, cloud, prediction, calibrated=False)) == [
+        "extractor_forced", "sigma_uncalibrated"]
