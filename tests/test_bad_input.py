@@ -301,12 +301,13 @@ def _mesh_case(tmp_path: Path, kind: str) -> Path:
 
 
 @pytest.mark.parametrize("kind, message", [
-    ("empty", "holds no mesh"), ("text", "holds no mesh"), ("degenerate", "degenerate"), ("open", "--cap-base"),
+    ("empty", "holds no mesh"), ("text", "holds no mesh"), ("degenerate", "degenerate"), ("open", "is not one closed volume"),
     ("missing", "does not exist"),
 ])
 def test_bad_meshes_are_refused_in_one_line(tmp_path, capsys, kind, message):
     path = _mesh_case(tmp_path, kind) if kind != "missing" else tmp_path / "none.ply"
-    assert main(["import-mesh", str(path), "--dataset", str(tmp_path / "dataset")]) == 2
+    refuse_repair = ["--no-repair"] if kind == "open" else []
+    assert main(["import-mesh", str(path), "--dataset", str(tmp_path / "dataset"), *refuse_repair]) == 2
     err = capsys.readouterr().err
     assert err.startswith("coralmeter: error:") and err.count("\n") == 1 and message in err, err
     assert not (tmp_path / "dataset" / "corals.csv").exists()

@@ -53,19 +53,26 @@ def generate(out: Path, config: Annotated[GenerateConfig, Flat] = GenerateConfig
 
 
 def import_mesh(files: Positional[list[Path]], dataset: Path, cap_base: bool = False,
-                split: Literal[SPLITS] = "test") -> None:
+                split: Literal[SPLITS] = "test", repair: bool = True) -> None:
     """Add user meshes (scans, other generators) to a dataset, normalised, with ground truth.
 
     Args:
-        files: mesh files (PLY, OBJ, STL, OFF).
+        files: mesh files (PLY, OBJ, STL, OFF, GLB, GLTF).
         dataset: the dataset folder (created if missing).
         cap_base: close open holes (a scan's base on the substrate) with a fan to each hole's centroid.
         split: split of the imported corals.
+        repair: make meshes that are not closed volumes into ones (union of bodies, capping, a
+            watertight wrap); --no-repair refuses them instead.
     """
-    from coralmeter.generate.importer import import_meshes
+    import json as json_module
 
-    for record in import_meshes(files, dataset, cap_base=cap_base, split=split):
-        print(f"{record.id}: volume {record.volume:.5g}, surface area {record.surface_area:.5g} (bbox max side = 1)")
+    from coralmeter.generate.importer import import_meshes
+    from coralmeter.io.dataset import Dataset
+
+    for record in import_meshes(files, dataset, cap_base=cap_base, split=split, repair_mesh=repair):
+        report = json_module.loads((Dataset(dataset).coral_dir(record.id) / "import.json").read_text())["repair"]
+        print(f"{record.id}: volume {record.volume:.5g}, surface area {record.surface_area:.5g} (bbox max side = 1); "
+              f"{report['method']}, {report['faces_in']} -> {report['faces_out']} faces")
 
 
 def render(dataset: Path, config: Annotated[RenderConfig, Flat, tyro.conf.FlagCreatePairsOff] = RenderConfig(),

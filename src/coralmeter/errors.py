@@ -5,6 +5,10 @@ class CoralmeterError(Exception):
     """A problem with the user's input or environment, with a message saying what to do."""
 
 
+class RefusedCoral(CoralmeterError):
+    """A generator backend made a coral that no repair turns into a trustworthy volume."""
+
+
 class MissingExtraError(CoralmeterError):
     """An optional dependency is not installed."""
 

@@ -127,7 +127,7 @@ def test_two_workers_give_the_same_dataset(tmp_path):
     [
         (GenerateConfig(count=0), "--count must be at least 1, got 0"),
         (GenerateConfig(morphologies=("staghorn",)), "unknown morphology 'staghorn' for generator procedural: choose from"),
-        (GenerateConfig(generator="blender"), "unknown generator 'blender': choose one of procedural$"),
+        (GenerateConfig(generator="blender"), "unknown generator 'blender': choose one of procedural, infinigen$"),
         (GenerateConfig(resolution=8), "--resolution must be at least 16"),
         (GenerateConfig(launcher="cloud"), "unknown launcher 'cloud'"),
     ],

@@ -101,5 +101,5 @@ def test_unknown_generator_is_a_user_error():
         generate_coral(0, "fan", generator="blender")
 
 
-def test_only_working_generators_are_offered():
-    assert GENERATORS.names() == ("procedural",)
+def test_the_generators_offered():
+    assert GENERATORS.names() == ("procedural", "infinigen")

@@ -30,9 +30,11 @@ def test_capping_an_open_box_restores_its_volume(tmp_path):
     assert info["scale"] == pytest.approx(2.0)
 
 
-def test_an_open_mesh_needs_cap_base(tmp_path):
-    with pytest.raises(CoralmeterError, match="--cap-base"):
+def test_a_mesh_open_at_its_base_needs_cap_base(tmp_path):
+    with pytest.raises(CoralmeterError, match="encloses no volume"):
         prepare_mesh(_open_box(tmp_path))
+    with pytest.raises(CoralmeterError, match="drop --no-repair.*--cap-base"):
+        prepare_mesh(_open_box(tmp_path), repair_mesh=False)
 
 
 def test_missing_file_is_a_user_error(tmp_path):

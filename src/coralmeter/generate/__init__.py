@@ -6,22 +6,27 @@ dataset folder (dataset.json, corals.csv, corals/<id>/mesh.ply), resuming what e
 
 from __future__ import annotations
 
+import json
+import logging
 from dataclasses import asdict
 from pathlib import Path
 
 import trimesh
 
-from coralmeter.errors import CoralmeterError
+from coralmeter.errors import CoralmeterError, RefusedCoral
 from coralmeter.generate.base import Coral, GenerateConfig, Generator
 from coralmeter.generate.dataset import CoralTask, coral_id, coral_record, coral_seed, coral_split
 from coralmeter.generate.geometry import ground_truth, normalise, scanline_estimates
-from coralmeter.io.atomic import atomic_path
+from coralmeter.io.atomic import atomic_path, write_json
 from coralmeter.io.dataset import CoralRecord, Dataset
 from coralmeter.parallel import LAUNCHERS, run_tasks
 from coralmeter.registry import Registry
 
+log = logging.getLogger(__name__)
+
 GENERATORS: Registry[type[Generator]] = Registry("generator", {
     "procedural": "coralmeter.generate.procedural:ProceduralGenerator",
+    "infinigen": "coralmeter.generate.infinigen:InfinigenGenerator",
 })
 """Backend name → generator class (imported on first use)."""
 
@@ -31,10 +36,19 @@ __all__ = [
 ]
 
 
-def _make(task: CoralTask) -> CoralRecord:
-    """Generate, write (atomically) and describe one coral; an existing mesh is only read."""
+def _make(task: CoralTask) -> CoralRecord | dict[str, str]:
+    """Generate, write (atomically) and describe one coral; an existing mesh is only read.
+
+    A coral its backend refuses (an Infinigen mesh that no repair makes a trustworthy volume)
+    comes back as ``{"id", "morphology", "reason"}`` instead of a record.
+    """
     if not task.mesh_path.is_file():
-        coral = GENERATORS[task.generator]().generate(task.seed, task.morphology, task.resolution)
+        try:
+            coral = GENERATORS[task.generator]().generate(task.seed, task.morphology, task.resolution)
+        except RefusedCoral as error:
+            return {"id": task.coral_id, "morphology": task.morphology, "reason": str(error)}
+        if "repair" in coral.params:  # before the mesh, whose presence marks the coral done
+            write_json(task.mesh_path.with_name("repair.json"), coral.params)
         with atomic_path(task.mesh_path) as tmp:
             coral.mesh.export(tmp)
     mesh = trimesh.load(task.mesh_path, process=False)
@@ -46,7 +60,8 @@ def generate_dataset(out: Path, config: GenerateConfig, progress: bool = True) -
 
     Corals whose mesh.ply exists are kept (their rows in corals.csv are reused, or
     recomputed from the mesh), missing ones are generated, and corals.csv is rewritten with
-    every row. Rows that other stages added (imported meshes) are kept as they are.
+    every row. Rows that other stages added (imported meshes) are kept as they are. Corals a
+    backend refuses are listed with the reason in ``refused.json`` and not tried again.
 
     Args:
         out: the dataset folder (created if missing).
@@ -84,12 +99,19 @@ def generate_dataset(out: Path, config: GenerateConfig, progress: bool = True) -
         for index in range(count)
     ]
     dataset.write_info(info)
-    todo = [task for task in tasks if not (task.mesh_path.is_file() and task.coral_id in old_rows)]
+    refused_path = out / "refused.json"
+    refused = {r["id"]: r for r in json.loads(refused_path.read_text())} if refused_path.is_file() else {}
+    todo = [task for task in tasks
+            if not (task.mesh_path.is_file() and task.coral_id in old_rows) and task.coral_id not in refused]
     made = run_tasks(_make, todo, workers=config.workers, launcher=config.launcher, description="generate",
                      log_dir=out / "submitit_logs", progress=progress)
-    records = {**old_rows, **{record.id: record for record in made}}
+    refused.update({item["id"]: item for item in made if isinstance(item, dict)})
+    if refused:
+        write_json(refused_path, sorted(refused.values(), key=lambda item: item["id"]))
+        log.warning("%d corals refused by the %s backend (see %s)", len(refused), config.generator, refused_path)
+    records = {**old_rows, **{record.id: record for record in made if isinstance(record, CoralRecord)}}
     dataset.write_records(records.values())
-    return [records[task.coral_id] for task in tasks]
+    return [records[task.coral_id] for task in tasks if task.coral_id in records]
 
 
 def generate_coral(seed: int, morphology: str, resolution: int = 128, generator: str = "procedural") -> Coral:

@@ -17,7 +17,7 @@ class GenerateConfig:
     seed: int = 0
     """Dataset seed: every coral's seed, morphology and split follow from it and the coral's index."""
     generator: str = "procedural"
-    """Backend that builds the meshes: procedural (a name in ``coralmeter.generate.GENERATORS``)."""
+    """Backend that builds the meshes: procedural, or infinigen (Infinigen's factories, after 'make infinigen-env')."""
     morphologies: tuple[str, ...] = ()
     """Growth forms to cycle through, in order; empty = every form the generator offers."""
     resolution: int = 128

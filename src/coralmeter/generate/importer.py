@@ -2,9 +2,10 @@
 
 A scan of a colony on its substrate is open where it meets the rock. ``cap_base`` closes
 each boundary loop with a fan of triangles to the loop's centroid, which for a colony's
-base ring is a good stand-in for the attachment surface. The result must be a closed,
-consistently wound volume (``trimesh.is_volume``); a mesh that is not, even after capping,
-is refused with a message rather than given a wrong ground truth.
+base ring is a good stand-in for the attachment surface. Any mesh that is still not a closed
+volume is repaired (:mod:`coralmeter.generate.repair`: union of overlapping bodies, open
+bodies capped, or a watertight wrap); one that no repair makes trustworthy is refused with
+the reason rather than given a wrong ground truth.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import trimesh
 
 from coralmeter.errors import CoralmeterError
 from coralmeter.generate.dataset import coral_record
-from coralmeter.generate.geometry import normalise
+from coralmeter.generate.repair import MAX_FACES, boundary_loops, cap_holes, repair
 from coralmeter.io.atomic import atomic_path, write_json
 from coralmeter.io.dataset import CoralRecord, Dataset
 
@@ -27,59 +28,25 @@ log = logging.getLogger(__name__)
 IMPORTED_MORPHOLOGY = "imported"
 
 
-def boundary_loops(mesh: trimesh.Trimesh) -> list[np.ndarray]:
-    """Each hole's boundary as a vertex loop, in the direction of its faces' edges.
+def prepare_mesh(path: str | Path, cap_base: bool = False, repair_mesh: bool = True,
+                 max_faces: int = MAX_FACES) -> tuple[trimesh.Trimesh, dict]:
+    """Load, optionally cap, repair, check and normalise a mesh; also return what was done to it.
 
-    Shape:
-        returns: a list of (L,) vertex-index arrays.
-    """
-    edges = mesh.edges
-    unique = trimesh.grouping.group_rows(mesh.edges_sorted, require_count=1)
-    boundary = edges[unique]
-    following = {int(a): int(b) for a, b in boundary}
-    if len(following) != len(boundary):
-        raise CoralmeterError("the mesh's holes share vertices (a non-manifold boundary): repair it first, e.g. in MeshLab")
-    loops, seen = [], set()
-    for start in following:
-        if start in seen:
-            continue
-        loop, vertex = [], start
-        while vertex not in seen:
-            seen.add(vertex)
-            loop.append(vertex)
-            vertex = following.get(vertex, start)
-        loops.append(np.asarray(loop))
-    return loops
-
-
-def cap_holes(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
-    """Close every hole with a fan to its centroid, wound to match the neighbouring faces."""
-    loops = boundary_loops(mesh)
-    vertices, faces = [mesh.vertices], [mesh.faces]
-    next_index = len(mesh.vertices)
-    for loop in loops:
-        centre = mesh.vertices[loop].mean(axis=0)
-        vertices.append(centre[None])
-        # a face's boundary edge runs a -> b; the cap's face across it must run b -> a
-        following = np.roll(loop, -1)
-        faces.append(np.c_[following, loop, np.full(len(loop), next_index)])
-        next_index += 1
-    capped = trimesh.Trimesh(np.vstack(vertices), np.vstack(faces), process=True)
-    log.info("capped %d holes", len(loops))
-    return capped
-
-
-def prepare_mesh(path: str | Path, cap_base: bool = False) -> tuple[trimesh.Trimesh, dict]:
-    """Load, optionally cap, check and normalise a mesh; also return what was done to it.
+    Args:
+        path: an OBJ, PLY, STL, OFF, GLB or GLTF file (a scene's meshes are joined).
+        cap_base: first close every hole with a fan (a scan open where it meets the substrate).
+        repair_mesh: make a mesh that is not a closed volume one (:func:`coralmeter.generate.repair.repair`);
+            False refuses such a mesh.
+        max_faces: face budget of the result (larger meshes are simplified).
 
     Returns:
         the normalised watertight mesh and a dict with the original extent (``scale``, in the
-        file's units), the original ``surface_area_open`` (before capping, file units²) and
-        the number of holes capped.
+        file's units), the original ``surface_area_open`` (file units²), the number of holes
+        capped and the repair report (normalised units).
     """
     path = Path(path)
     if not path.is_file():
-        raise CoralmeterError(f"{path} does not exist: give an OBJ, PLY, STL or OFF mesh file")
+        raise CoralmeterError(f"{path} does not exist: give an OBJ, PLY, STL, OFF, GLB or GLTF mesh file")
     try:
         mesh = trimesh.load(path, force="mesh", process=True)
     except Exception as error:  # trimesh raises many types for unreadable files
@@ -93,28 +60,32 @@ def prepare_mesh(path: str | Path, cap_base: bool = False) -> tuple[trimesh.Trim
     if len(mesh.faces) == 0:
         raise CoralmeterError(f"{path}: every face is degenerate (zero area): the mesh has no surface to import")
     info = {"file": path.name, "scale": float(mesh.extents.max()), "surface_area_open": float(mesh.area), "holes_capped": 0}
-    if not mesh.is_watertight:
-        if not cap_base:
-            raise CoralmeterError(f"{path} is open (not watertight): pass --cap-base to close the base of a scan")
+    if cap_base and not mesh.is_watertight:
         info["holes_capped"] = len(boundary_loops(mesh))
         mesh = cap_holes(mesh)
-    trimesh.repair.fix_normals(mesh, multibody=True)
-    if not mesh.is_volume:
-        raise CoralmeterError(f"{path} is not a closed volume even after capping: repair it (e.g. ManifoldPlus) and import again")
-    return normalise(mesh), info
+    if mesh.is_watertight:
+        trimesh.repair.fix_normals(mesh, multibody=True)
+    try:
+        mesh, report = repair(mesh, max_faces=max_faces, allow_repair=repair_mesh)
+    except CoralmeterError as error:
+        hint = "" if repair_mesh else ": drop --no-repair to repair it, or pass --cap-base to close the base of a scan"
+        raise CoralmeterError(f"{path}: {error}{hint}") from error
+    info["repair"] = report.to_dict()
+    return mesh, info
 
 
 def import_meshes(paths: list[str | Path], dataset_root: str | Path, cap_base: bool = False,
-                  split: str = "test") -> list[CoralRecord]:
+                  split: str = "test", repair_mesh: bool = True) -> list[CoralRecord]:
     """Add meshes to a dataset (created if missing) as corals with their ground truth.
 
-    Ids are ``import_<name>_<hash>``; importing the same file again replaces its coral.
+    Ids are ``import_<name>_<hash>``; importing the same file again replaces its coral. What
+    repair did is kept in ``corals/<id>/import.json``.
     """
     dataset = Dataset(dataset_root)
     existing = dataset.records() if dataset.exists() else []
     added = []
     for path in paths:
-        mesh, info = prepare_mesh(path, cap_base)
+        mesh, info = prepare_mesh(path, cap_base, repair_mesh)
         digest = hashlib.sha1(Path(path).read_bytes()).hexdigest()[:8]
         coral_id = f"import_{Path(path).stem}_{digest}"
         with atomic_path(dataset.mesh_path(coral_id)) as tmp:

@@ -1,0 +1,127 @@
+"""The ``infinigen`` backend: Infinigen's coral factories (the paper's data source), made
+closed volumes by :func:`coralmeter.generate.repair.repair`.
+
+Infinigen runs in Blender's ``bpy`` and pins numpy < 2, trimesh < 3.23 and scikit-image <
+0.20, which clash with coralmeter's own, so it lives in an environment of its own
+(``make infinigen-env`` builds ``.venv-infinigen``; ``CORALMETER_INFINIGEN_PYTHON`` names
+another interpreter). Each coral is spawned there by ``infinigen_worker.py`` as a raw mesh
+(0.5–8 M faces, often hundreds of overlapping, partly open bodies) and repaired here.
+
+Factory seeds are ``INFINIGEN_TRAINING_SEEDS`` and up, so that corals made for training or
+validation never share a seed with the independent evaluation corals (seeds below it).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import trimesh
+from scipy.spatial import cKDTree
+
+from coralmeter.errors import CoralmeterError, RefusedCoral
+from coralmeter.generate.base import Coral
+from coralmeter.generate.repair import repair
+
+FACTORIES = {
+    "bush": "BushCoralFactory", "twig": "TwigCoralFactory", "elkhorn": "ElkhornCoralFactory",
+    "tube": "TubeCoralFactory", "fan": "FanCoralFactory", "star": "StarCoralFactory", "table": "TableCoralFactory",
+    "leather": "LeatherCoralFactory", "cauliflower": "CauliflowerCoralFactory", "honeycomb": "HoneycombCoralFactory",
+    "brain": "BrainCoralFactory",
+}
+"""Growth form (the morphology column) → Infinigen factory class."""
+
+INFINIGEN_TRAINING_SEEDS = 10_000
+"""Generated Infinigen corals take factory seeds from here up; lower ones are kept for evaluation."""
+WORKER_TIMEOUT_S = 900
+_WORKER = Path(__file__).with_name("infinigen_worker.py")
+
+
+def infinigen_python() -> Path:
+    """The interpreter of Infinigen's environment.
+
+    Raises:
+        CoralmeterError: when it does not exist, saying how to build it.
+    """
+    path = Path(os.environ.get("CORALMETER_INFINIGEN_PYTHON", ".venv-infinigen/bin/python"))
+    if not path.is_file():
+        raise CoralmeterError(f"Infinigen's environment is missing ({path}): build it with 'make infinigen-env' "
+                              "(about 10 minutes; bpy and Infinigen from PyPI), or point CORALMETER_INFINIGEN_PYTHON "
+                              "at its python")
+    return path
+
+
+def spawn_raw(factory: str, factory_seed: int, out: Path, timeout_s: float = WORKER_TIMEOUT_S) -> Path:
+    """Run one Infinigen factory in its environment and write the raw mesh to ``out`` (PLY).
+
+    Raises:
+        CoralmeterError: for an unknown factory, a missing environment, or a worker that fails.
+    """
+    if factory not in FACTORIES.values():
+        raise CoralmeterError(f"unknown Infinigen factory {factory!r}: choose one of {', '.join(FACTORIES.values())}")
+    python = infinigen_python()
+    env = {**os.environ, "INFINIGEN_MINIMAL_INSTALL": "True"}
+    try:
+        # -I: the worker's own folder must not be on sys.path (this package's infinigen.py would
+        # shadow Infinigen's), nor coralmeter's environment
+        done = subprocess.run([str(python), "-I", str(_WORKER), factory, str(factory_seed), str(out)], env=env,
+                              capture_output=True, text=True, timeout=timeout_s)
+    except subprocess.TimeoutExpired as error:
+        raise CoralmeterError(f"Infinigen's {factory} (seed {factory_seed}) ran past {timeout_s:.0f} s") from error
+    if done.returncode != 0 or not out.is_file():
+        tail = (done.stderr or done.stdout).strip().splitlines()[-1:] or ["no output"]
+        raise CoralmeterError(f"Infinigen's {factory} (seed {factory_seed}) failed: {tail[0][:300]}")
+    return out
+
+
+def _transfer_colours(raw: trimesh.Trimesh, mesh: trimesh.Trimesh) -> None:
+    """Give each vertex of ``mesh`` the colour of the nearest vertex of ``raw`` (same frame)."""
+    colours = getattr(raw.visual, "vertex_colors", None)
+    if colours is None or len(colours) != len(raw.vertices):
+        return
+    _, nearest = cKDTree(raw.vertices).query(mesh.vertices, workers=-1)
+    mesh.visual.vertex_colors = np.asarray(colours)[nearest]
+
+
+class InfinigenGenerator:
+    """Infinigen corals, as in the paper, made closed volumes; needs ``make infinigen-env``."""
+
+    name = "infinigen"
+    morphologies = tuple(FACTORIES)
+
+    def __init__(self) -> None:
+        infinigen_python()  # a missing environment is an error before any work, not a refused coral
+
+    def generate(self, seed: int, morphology: str, resolution: int) -> Coral:
+        """The coral of ``morphology``'s factory for ``seed`` (mapped to a training seed).
+
+        ``resolution`` is not used: Infinigen's meshes come at their own detail, reduced to
+        the repair's face budget.
+        """
+        if morphology not in FACTORIES:
+            raise CoralmeterError(f"unknown Infinigen form {morphology!r}: choose one of {', '.join(FACTORIES)}")
+        factory_seed = INFINIGEN_TRAINING_SEEDS + int(seed) % (2**31 - INFINIGEN_TRAINING_SEEDS)
+        return self.generate_factory_seed(morphology, factory_seed)
+
+    def generate_factory_seed(self, morphology: str, factory_seed: int) -> Coral:
+        """The coral of one factory seed, any seed (evaluation sets use seeds below ``INFINIGEN_TRAINING_SEEDS``)."""
+        with tempfile.TemporaryDirectory(prefix="coralmeter-infinigen-") as folder:
+            raw_path = spawn_raw(FACTORIES[morphology], factory_seed, Path(folder) / "raw.ply")
+            raw = trimesh.load(raw_path, process=False)
+        raw.merge_vertices()
+        raw.update_faces(raw.nondegenerate_faces())
+        try:
+            mesh, report = repair(raw)
+        except CoralmeterError as error:
+            raise RefusedCoral(f"Infinigen {morphology} (factory seed {factory_seed}) cannot be made a trustworthy "
+                                  f"volume: {error}") from error
+        # repair normalised the mesh: bring the raw colours into the same frame first
+        lower, upper = raw.bounds
+        scale = 1.0 / float((upper - lower).max())
+        raw.vertices = (raw.vertices - 0.5 * (lower + upper)) * scale
+        _transfer_colours(raw, mesh)
+        return Coral(mesh=mesh, morphology=morphology, seed=factory_seed,
+                     params={"factory": FACTORIES[morphology], "factory_seed": factory_seed, "repair": report.to_dict()})

@@ -1,0 +1,384 @@
+"""Making imported meshes closed volumes with a ground truth one can trust.
+
+Meshes from scanners and other generators are rarely clean volumes: Infinigen's corals are
+hundreds of overlapping bodies, some open, with edges shared by three to seven faces. In
+order of preference, :func:`repair` keeps a valid volume as it is; joins several closed,
+overlapping bodies into their exact union (manifold3d), first closing each open body's holes
+with fans of triangles; and otherwise wraps the surface watertight, the role ManifoldPlus
+plays in the paper:
+
+1. the surface is sampled densely and the samples mark the voxels of a grid whose pitch
+   follows the mesh's detail;
+2. the marked shell is closed across gaps of a cell or two (small holes, cracks between
+   bodies), filled (every voxel the outside cannot reach is inside) and meshed
+   by marching cubes, halfway between the shell and the outside, which is closed and
+   manifold by construction;
+3. each vertex is moved onto the nearest sample of the original surface, so the wrap follows
+   the surface to within a fraction of a voxel instead of lying half a voxel outside.
+
+A wrap is refused when it cannot be right: when most of the wrapped volume lies within one
+voxel of the surface (thin sheets or open shells, which a wrap inflates to a voxel's
+thickness). Any result is refused when it disagrees with independent estimates of its own
+volume and area (lines cast through it; the share of random points inside it, which
+overlapping parts do not fool). Every result is reduced to a face budget (manifold3d's simplification) and
+the ground truth is that of the reduced mesh, the one that is rendered.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import asdict, dataclass
+
+import manifold3d
+import numpy as np
+import trimesh
+from scipy import ndimage
+from scipy.spatial import cKDTree
+from skimage.measure import marching_cubes
+
+from coralmeter.errors import CoralmeterError
+from coralmeter.generate.field import largest_shell, separate_touching
+from coralmeter.generate.geometry import normalise, scanline_estimates
+
+log = logging.getLogger(__name__)
+
+MAX_FACES = 150_000
+"""Face budget of a repaired mesh (as for generated corals)."""
+WRAP_RESOLUTIONS = (128, 384)
+"""Smallest and largest wrap grid (cells along the longest side)."""
+MIN_INTERIOR_SHARE = 0.5
+"""A wrap whose interior (voxels more than one from the surface) is less than this share of
+its volume is refused: its volume is set by the voxel size, not by the colony."""
+SCANLINE_TOLERANCE = {"volume": 0.03, "surface_area": 0.05}
+"""Largest relative disagreement with the independent scanline estimate of the result."""
+BODY_WRAP_RESOLUTION = 48
+"""Grid cells along a broken body's longest side when it is wrapped on its own."""
+MAX_CAP_SHARE = 0.05
+"""Repair caps a body's holes only when the caps add at most this share to its area (larger
+openings are sheets or cups, not holes; a scan's base is capped on request, ``--cap-base``)."""
+MAX_DROPPED_AREA = 0.01
+"""Largest share of the surface that broken loose bodies may hold and be dropped from a union."""
+_SAMPLES_PER_CELL = 3.0
+_PAD = 4
+_CLOSING = 1
+_MAX_SAMPLES = 12_000_000
+
+
+@dataclass
+class RepairReport:
+    """What repair did to a mesh, in normalised units (bbox max side = 1)."""
+
+    method: str
+    """kept (already a volume), union (of closed bodies, open ones capped first) or wrap."""
+    bodies: int
+    """Connected bodies of the input."""
+    open_bodies: int
+    """Bodies with a hole."""
+    faces_in: int
+    faces_out: int
+    area_before: float
+    """Sum of the input's triangle areas (counting hidden overlaps)."""
+    volume_before: float | None
+    """The input's volume when it was a closed volume (or a set of them, summed), else None."""
+    volume_after: float
+    area_after: float
+    scanline_volume: float
+    """Independent estimate of the result's volume (lines cast through it)."""
+    scanline_area: float
+    inside_volume: float
+    """Monte-Carlo estimate of the result's volume: the share of random points of its box that
+    are inside it (ray parity), which overlapping parts do not fool as they fool the other two."""
+    wrap_resolution: int | None = None
+    interior_share: float | None = None
+    """Wrap only: share of the wrapped volume more than one voxel from the surface."""
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _bodies(mesh: trimesh.Trimesh) -> tuple[np.ndarray, int]:
+    """Body label of each face (connected through shared vertices) and the number of bodies."""
+    from scipy import sparse
+    from scipy.sparse import csgraph
+
+    faces = mesh.faces
+    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]]])
+    graph = sparse.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(len(mesh.vertices),) * 2)
+    count, label = csgraph.connected_components(graph, directed=False)
+    used = np.unique(label[faces[:, 0]])
+    relabel = np.full(count, -1)
+    relabel[used] = np.arange(len(used))
+    return relabel[label[faces[:, 0]]], len(used)
+
+
+def _edge_stats(mesh: trimesh.Trimesh, label: np.ndarray) -> tuple[np.ndarray, int]:
+    """Faces per unique edge, and how many bodies have a boundary edge (a hole)."""
+    edges = mesh.edges_sorted
+    keys = edges[:, 0].astype(np.int64) * len(mesh.vertices) + edges[:, 1]
+    _, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
+    boundary_faces = mesh.edges_face[counts[inverse] == 1]
+    return counts, len(np.unique(label[boundary_faces]))
+
+
+def boundary_loops(mesh: trimesh.Trimesh) -> list[np.ndarray]:
+    """Each hole's boundary as a vertex loop, in the direction of its faces' edges.
+
+    Shape:
+        returns: a list of (L,) vertex-index arrays.
+    """
+    edges = mesh.edges
+    unique = trimesh.grouping.group_rows(mesh.edges_sorted, require_count=1)
+    boundary = edges[unique]
+    following = {int(a): int(b) for a, b in boundary}
+    if len(following) != len(boundary):
+        raise CoralmeterError("the mesh's holes share vertices (a non-manifold boundary): repair it first, e.g. in MeshLab")
+    loops, seen = [], set()
+    for start in following:
+        if start in seen:
+            continue
+        loop, vertex = [], start
+        while vertex not in seen:
+            seen.add(vertex)
+            loop.append(vertex)
+            vertex = following.get(vertex, start)
+        loops.append(np.asarray(loop))
+    return loops
+
+
+def cap_holes(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+    """Close every hole with a fan to its centroid, wound to match the neighbouring faces."""
+    loops = boundary_loops(mesh)
+    vertices, faces = [mesh.vertices], [mesh.faces]
+    next_index = len(mesh.vertices)
+    for loop in loops:
+        centre = mesh.vertices[loop].mean(axis=0)
+        vertices.append(centre[None])
+        # a face's boundary edge runs a -> b; the cap's face across it must run b -> a
+        following = np.roll(loop, -1)
+        faces.append(np.c_[following, loop, np.full(len(loop), next_index)])
+        next_index += 1
+    capped = trimesh.Trimesh(np.vstack(vertices), np.vstack(faces), process=True)
+    log.info("capped %d holes", len(loops))
+    return capped
+
+
+def _to_manifold(vertices: np.ndarray, faces: np.ndarray) -> manifold3d.Manifold | None:
+    """The manifold of a closed mesh whose every edge has two faces, else None.
+
+    manifold3d accepts some meshes with edges of four faces and returns a wrong solid, so
+    those are refused here, before it sees them.
+    """
+    edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1).astype(np.int64)
+    _, counts = np.unique(edges[:, 0] * len(vertices) + edges[:, 1], return_counts=True)
+    if len(counts) == 0 or (counts != 2).any():
+        return None
+    solid = manifold3d.Manifold(manifold3d.Mesh64(vert_properties=np.asarray(vertices, np.float64),
+                                                  tri_verts=np.asarray(faces, np.uint32)))
+    return solid if solid.status() == manifold3d.Error.NoError and solid.num_tri() > 0 else None
+
+
+def _from_manifold(solid: manifold3d.Manifold, max_faces: int, tolerance: float,
+                   largest_only: bool = False) -> trimesh.Trimesh:
+    """A manifold reduced to ``max_faces`` (its largest shell only, if asked), touching vertices moved apart."""
+    simplified = solid
+    while simplified.num_tri() > max_faces:
+        # each pass starts from the last one (a pass over millions of faces is the cost), so the
+        # deviation stays below the sum of the tolerances: twice the last
+        simplified = simplified.simplify(tolerance)
+        tolerance *= 2.0
+    out = simplified.to_mesh64()
+    vertices, faces = np.asarray(out.vert_properties)[:, :3], np.asarray(out.tri_verts, dtype=np.int64)
+    if largest_only:
+        vertices, faces = largest_shell(vertices, faces)
+    vertices = separate_touching(vertices, faces, 1e-6)
+    return trimesh.Trimesh(vertices, faces, process=False)
+
+
+@dataclass
+class _Union:
+    solid: manifold3d.Manifold
+    capped: int
+    wrapped: int
+    dropped: int
+    dropped_area_share: float
+    volume: float
+
+
+def _union(mesh: trimesh.Trimesh, label: np.ndarray, bodies: int) -> _Union | None:
+    """The exact union of the mesh's bodies, each open one closed by fans across its holes.
+
+    A body that no fan closes into a manifold (its surface touches itself) is wrapped on a grid
+    of its own; bodies that not even that closes are dropped when together they hold at most
+    :data:`MAX_DROPPED_AREA` of the surface; otherwise there is no union (None) and the caller
+    wraps the whole mesh.
+    """
+    solids, capped, wrapped, dropped, dropped_area, volume = [], 0, 0, 0, 0.0, 0.0
+    for body in range(bodies):
+        faces = mesh.faces[label == body]
+        used, inverse = np.unique(faces, return_inverse=True)
+        part = trimesh.Trimesh(mesh.vertices[used], inverse.reshape(faces.shape), process=False)
+        solid = None
+        try:
+            closed = part
+            if len(boundary_loops(part)):
+                closed = cap_holes(part)
+                # a small hole is capped; a large one is an open sheet or cup, which a cap would fill
+                if closed.area - part.area > MAX_CAP_SHARE * part.area:
+                    raise CoralmeterError("hole too large to cap")
+            if closed.volume < 0:
+                closed.invert()
+            solid = _to_manifold(closed.vertices, closed.faces)
+            capped += solid is not None and closed is not part
+        except CoralmeterError:
+            pass
+        if solid is None:
+            # a small broken body (a polyp whose surface touches itself): wrapped on a grid of its own
+            try:
+                closed, share = wrap(part, BODY_WRAP_RESOLUTION)
+                solid = _to_manifold(closed.vertices, closed.faces) if share >= MIN_INTERIOR_SHARE else None
+                wrapped += solid is not None
+            except CoralmeterError:
+                pass
+        if solid is None:
+            dropped += 1
+            dropped_area += float(part.area)
+            continue
+        solids.append(solid)
+        volume += float(abs(closed.volume))
+    share = dropped_area / float(mesh.area)
+    if not solids or share > MAX_DROPPED_AREA:
+        return None
+    return _Union(manifold3d.Manifold.batch_boolean(solids, manifold3d.OpType.Add), capped, wrapped, dropped, share,
+                  volume)
+
+
+def monte_carlo_volume(mesh: trimesh.Trimesh, count: int = 200_000, seed: int = 0) -> tuple[float, float]:
+    """Volume of a mesh from the share of uniform points of its bounding box inside it, and its standard error."""
+    rng = np.random.default_rng(seed)
+    lower, upper = mesh.bounds
+    points = rng.uniform(lower, upper, size=(count, 3))
+    share = float(mesh.contains(points).mean())
+    box = float(np.prod(upper - lower))
+    return share * box, box * float(np.sqrt(max(share * (1.0 - share), 1e-12) / count))
+
+
+def wrap_resolution(mesh: trimesh.Trimesh) -> int:
+    """Grid cells along the longest side for a wrap: two cells per median edge, within ``WRAP_RESOLUTIONS``."""
+    median_edge = float(np.median(mesh.edges_unique_length)) / float(mesh.extents.max())
+    return int(np.clip(round(0.5 / max(median_edge, 1e-9)), *WRAP_RESOLUTIONS))
+
+
+def wrap(mesh: trimesh.Trimesh, resolution: int, seed: int = 0) -> tuple[trimesh.Trimesh, float]:
+    """A watertight wrap of a mesh's surface (any defects) and its interior share; the grid has
+    ``resolution`` cells along the mesh's longest side.
+
+    Shape:
+        returns: the wrap (closed, outward, vertices on the original surface) and the share
+        of its voxels more than one voxel from the surface.
+
+    Raises:
+        CoralmeterError: when the surface encloses no volume at this resolution.
+    """
+    pitch = float(mesh.extents.max()) / resolution
+    count = int(min(_MAX_SAMPLES, mesh.area / (pitch / _SAMPLES_PER_CELL) ** 2))
+    samples, _ = trimesh.sample.sample_surface(mesh, max(count, 1000), seed=seed)
+    # half a cell off, so that faces on the bounding box (or any plane through a grid node)
+    # fall inside one layer of cells instead of scattering over two
+    lower = mesh.bounds[0] - (_PAD + 0.5) * pitch
+    shape = np.ceil((mesh.bounds[1] + (_PAD + 0.5) * pitch - lower) / pitch).astype(int) + 1
+    occupied = np.zeros(shape, dtype=bool)
+    cells = np.floor((samples - lower) / pitch).astype(np.int64)
+    occupied[cells[:, 0], cells[:, 1], cells[:, 2]] = True
+    # bridges gaps of up to about two cells (small holes, cracks between bodies)
+    shell = ndimage.binary_closing(occupied, structure=ndimage.generate_binary_structure(3, 3), iterations=_CLOSING)
+    solid = ndimage.binary_fill_holes(shell)
+    interior = solid & ~shell
+    if not interior.any():
+        raise CoralmeterError(f"the surface encloses no volume at the wrap's resolution ({resolution} cells): thin sheets "
+                              "or open shells, which a wrap would inflate to a voxel's thickness")
+    share = float(interior.sum() / solid.sum())
+    # halfway between the shell's voxel centres and the outside's
+    level = np.where(solid, 1.0, 0.0).astype(np.float32)
+    vertices, faces, _, _ = marching_cubes(ndimage.gaussian_filter(level, 0.5), 0.5, spacing=(pitch,) * 3)
+    vertices, faces = largest_shell(vertices + lower, faces)
+    # onto the surface: each vertex to its nearest sample, if one is within 1.5 voxels
+    distance, nearest = cKDTree(samples).query(vertices, distance_upper_bound=1.5 * pitch, workers=-1)
+    close = np.isfinite(distance)
+    vertices[close] = samples[nearest[close]]
+    wrapped = trimesh.Trimesh(vertices, faces, process=False)
+    if wrapped.volume < 0:
+        wrapped.invert()
+    return wrapped, share
+
+
+def repair(mesh: trimesh.Trimesh, max_faces: int = MAX_FACES, resolution: int | None = None,
+           allow_repair: bool = True) -> tuple[trimesh.Trimesh, RepairReport]:
+    """A normalised closed volume from ``mesh`` (normalised here), with what was done.
+
+    Args:
+        mesh: any triangle mesh (vertices merged, degenerate faces removed).
+        max_faces: face budget of the result.
+        resolution: wrap grid cells along the longest side (default: from the mesh's detail).
+        allow_repair: when False, a mesh that is not one closed volume is refused (only the
+            face budget is applied).
+
+    Raises:
+        CoralmeterError: for a mesh that no step makes a trustworthy volume, with the reason.
+    """
+    mesh = normalise(mesh.copy())
+    label, bodies = _bodies(mesh)
+    counts, open_bodies = _edge_stats(mesh, label)
+    area_before = float(mesh.area)
+    faces_in = len(mesh.faces)
+    closed_manifold = open_bodies == 0 and counts.max(initial=2) == 2
+    volume_before = None
+    method, share, used_resolution = "kept", None, None
+    tolerance = 2e-4  # of the longest side
+    if closed_manifold and bodies == 1 and mesh.is_volume:
+        volume_before = float(mesh.volume)
+        solid = _to_manifold(mesh.vertices, mesh.faces)
+        result = _from_manifold(solid, max_faces, tolerance) if solid is not None and faces_in > max_faces else mesh
+    elif not allow_repair:
+        raise CoralmeterError(f"the mesh is not one closed volume ({bodies} bodies, {open_bodies} open, "
+                              f"{int((counts > 2).sum())} edges shared by more than two faces)")
+    else:
+        union = _union(mesh, label, bodies)
+        if union is not None:
+            notes = [f"{union.capped} bodies capped"] * bool(union.capped) + [
+                f"{union.wrapped} bodies wrapped"] * bool(union.wrapped) + [
+                f"{union.dropped} broken bodies dropped, {100 * union.dropped_area_share:.2f} % of the area"] * bool(union.dropped)
+            method = "union" + (f" ({'; '.join(notes)})" if notes else "")
+            volume_before = union.volume
+            result = _from_manifold(union.solid, max_faces, tolerance)
+        else:
+            method, used_resolution = "wrap", resolution or wrap_resolution(mesh)
+            wrapped, share = wrap(mesh, used_resolution)
+            if share < MIN_INTERIOR_SHARE:
+                raise CoralmeterError(
+                    f"a watertight wrap would be mostly shell ({100 * share:.0f} % of its volume is interior at "
+                    f"{used_resolution} cells): thin sheets or open shells inflate to a voxel's thickness, so its volume "
+                    "would be wrong; close the mesh (e.g. ManifoldPlus, MeshLab) and import again")
+            solid = _to_manifold(wrapped.vertices, wrapped.faces)
+            if solid is None:
+                raise CoralmeterError("the watertight wrap is not a manifold (internal error): report the mesh")
+            result = _from_manifold(solid, max_faces, tolerance, largest_only=True)
+    result = normalise(result)
+    volume, area = float(result.volume), float(result.area)
+    scan_volume, scan_area = scanline_estimates(result, directions=24, lines=160)
+    inside_volume, inside_error = monte_carlo_volume(result)
+    if abs(inside_volume - volume) > 3.0 * inside_error + SCANLINE_TOLERANCE["volume"] * volume:
+        raise CoralmeterError(f"after repair ({method}) the mesh's volume {volume:.4g} disagrees with the volume of the "
+                              f"points inside it ({inside_volume:.4g}): parts of it overlap or cross; repair it by hand "
+                              "(e.g. a boolean union in Blender or MeshLab) and import again")
+    report = RepairReport(method=method, bodies=bodies, open_bodies=open_bodies, faces_in=faces_in,
+                          faces_out=len(result.faces), area_before=area_before, volume_before=volume_before,
+                          volume_after=volume, area_after=area, scanline_volume=scan_volume, scanline_area=scan_area,
+                          inside_volume=inside_volume,
+                          wrap_resolution=used_resolution, interior_share=share)
+    for name, value, estimate in (("volume", volume, scan_volume), ("surface_area", area, scan_area)):
+        if abs(value - estimate) > SCANLINE_TOLERANCE[name] * estimate:
+            raise CoralmeterError(f"after repair ({method}) the mesh's {name} {value:.4g} disagrees with an independent "
+                                  f"estimate {estimate:.4g}: its surface crosses itself; repair it by hand and import again")
+    log.info("repair: %s of %d bodies (%d open), %d -> %d faces, volume %s -> %.4g, area %.4g -> %.4g", method, bodies,
+             open_bodies, faces_in, len(result.faces), volume_before, volume, area_before, area)
+    return result, report
