@@ -177,12 +177,25 @@ SCENE_CASES = {
 }
 
 
+def _broken_copy(source: Path, target: Path, cases: dict, name: str) -> tuple[Path, str]:
+    """A copy of ``source`` broken as case ``name`` says, and the message expected."""
+    shutil.copytree(source, target)
+    break_it, message = cases[name]
+    break_it(target)
+    return target, message
+
+
+def _last_error_line(capsys) -> str:
+    """The CLI's error line (after any progress bar), checked to be its one-line form."""
+    err = capsys.readouterr().err
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("coralmeter: error:") and "Traceback" not in err, err
+    return last
+
+
 @pytest.mark.parametrize("name", list(SCENE_CASES))
 def test_broken_scenes_are_refused_in_one_line(good, tmp_path, capsys, name):
-    scene = tmp_path / "scene"
-    shutil.copytree(good["scene"], scene)
-    break_it, message = SCENE_CASES[name]
-    break_it(scene)
+    scene, message = _broken_copy(good["scene"], tmp_path / "scene", SCENE_CASES, name)
     before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
     assert main(["predict", str(scene), "--max-dimension", "10cm", "--no-cache"]) == 2
     err = capsys.readouterr().err
@@ -263,14 +276,9 @@ DATASET_CASES = {
 
 @pytest.mark.parametrize("name", list(DATASET_CASES))
 def test_broken_datasets_are_refused_in_one_line(good, tmp_path, capsys, name):
-    dataset = tmp_path / "dataset"
-    shutil.copytree(good["dataset"], dataset)
-    break_it, message = DATASET_CASES[name]
-    break_it(dataset)
+    dataset, message = _broken_copy(good["dataset"], tmp_path / "dataset", DATASET_CASES, name)
     assert main(["evaluate", "--dataset", str(dataset), "--split", "all", "--out", str(tmp_path / "eval")]) == 2
-    err = capsys.readouterr().err
-    last = err.strip().splitlines()[-1]  # after the progress bar
-    assert last.startswith("coralmeter: error:") and message in last and "Traceback" not in err, err
+    assert message in _last_error_line(capsys)
     assert not (tmp_path / "eval").exists()
 
 
