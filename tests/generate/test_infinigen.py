@@ -62,8 +62,11 @@ def test_refused_corals_are_listed_and_not_tried_again(tmp_path, monkeypatch):
 
 @needs_infinigen
 @pytest.mark.slow
-def test_an_infinigen_coral_is_a_closed_coloured_volume(tmp_path):
-    coral = infinigen.InfinigenGenerator().generate_factory_seed("twig", 3)
+def test_an_infinigen_coral_is_a_closed_volume_that_agrees_with_its_estimates():
+    coral = infinigen.InfinigenGenerator().generate_factory_seed("elkhorn", 100)
+    report = coral.params["repair"]
     assert coral.mesh.is_volume and coral.mesh.extents.max() == pytest.approx(1.0)
-    assert coral.params["factory"] == "TwigCoralFactory" and coral.params["repair"]["method"]
-    assert len(coral.mesh.visual.vertex_colors) == len(coral.mesh.vertices)
+    assert coral.params["factory"] == "ElkhornCoralFactory" and report["method"].startswith("union")
+    assert report["faces_out"] <= 150_000 < report["faces_in"]
+    assert report["volume_after"] == pytest.approx(report["scanline_volume"], rel=0.03)
+    assert report["volume_after"] == pytest.approx(report["inside_volume"], rel=0.03)

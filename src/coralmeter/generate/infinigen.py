@@ -18,9 +18,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-import numpy as np
 import trimesh
-from scipy.spatial import cKDTree
 
 from coralmeter.errors import CoralmeterError, RefusedCoral
 from coralmeter.generate.base import Coral
@@ -77,17 +75,12 @@ def spawn_raw(factory: str, factory_seed: int, out: Path, timeout_s: float = WOR
     return out
 
 
-def _transfer_colours(raw: trimesh.Trimesh, mesh: trimesh.Trimesh) -> None:
-    """Give each vertex of ``mesh`` the colour of the nearest vertex of ``raw`` (same frame)."""
-    colours = getattr(raw.visual, "vertex_colors", None)
-    if colours is None or len(colours) != len(raw.vertices):
-        return
-    _, nearest = cKDTree(raw.vertices).query(mesh.vertices, workers=-1)
-    mesh.visual.vertex_colors = np.asarray(colours)[nearest]
-
-
 class InfinigenGenerator:
-    """Infinigen corals, as in the paper, made closed volumes; needs ``make infinigen-env``."""
+    """Infinigen corals, as in the paper, made closed volumes; needs ``make infinigen-env``.
+
+    Infinigen's colours live in Blender shader nodes, not in vertex colours, so the meshes
+    come without colour (renders use the default coral colour).
+    """
 
     name = "infinigen"
     morphologies = tuple(FACTORIES)
@@ -118,10 +111,5 @@ class InfinigenGenerator:
         except CoralmeterError as error:
             raise RefusedCoral(f"Infinigen {morphology} (factory seed {factory_seed}) cannot be made a trustworthy "
                                   f"volume: {error}") from error
-        # repair normalised the mesh: bring the raw colours into the same frame first
-        lower, upper = raw.bounds
-        scale = 1.0 / float((upper - lower).max())
-        raw.vertices = (raw.vertices - 0.5 * (lower + upper)) * scale
-        _transfer_colours(raw, mesh)
         return Coral(mesh=mesh, morphology=morphology, seed=factory_seed,
                      params={"factory": FACTORIES[morphology], "factory_seed": factory_seed, "repair": report.to_dict()})

@@ -1,5 +1,5 @@
 """Run inside Infinigen's own environment (``make infinigen-env``), not coralmeter's: spawn one
-coral from an Infinigen factory and write its raw mesh (with vertex colours) as PLY.
+coral from an Infinigen factory and write its raw mesh as PLY.
 
     INFINIGEN_MINIMAL_INSTALL=True .venv-infinigen/bin/python infinigen_worker.py FACTORY SEED OUT.ply
 
