@@ -10,7 +10,6 @@ from coralmeter.cli import main
 from coralmeter.errors import CoralmeterError, RefusedCoral
 from coralmeter.generate import GENERATORS, GenerateConfig, generate_dataset
 from coralmeter.generate import infinigen
-from coralmeter.io.dataset import Dataset
 
 ENVIRONMENT = Path(os.environ.get("CORALMETER_INFINIGEN_PYTHON", Path(__file__).parents[2] / ".venv-infinigen/bin/python"))
 needs_infinigen = pytest.mark.skipif(not ENVIRONMENT.is_file(),

@@ -66,7 +66,7 @@ class PointCloud:
         path = Path(path)
         if not path.is_file():
             raise CoralmeterError(f"no point cloud at {path}: run 'coralmeter extract' first")
-        redo = f"delete it and run 'coralmeter extract' again"
+        redo = "delete it and run 'coralmeter extract' again"
         try:
             with np.load(path, allow_pickle=False) as data:
                 meta = json.loads(str(data["meta"])) if "meta" in data else {}

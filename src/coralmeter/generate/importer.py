@@ -14,7 +14,6 @@ import hashlib
 import logging
 from pathlib import Path
 
-import numpy as np
 import trimesh
 
 from coralmeter.errors import CoralmeterError
