@@ -1,4 +1,8 @@
-"""Atomic file writes: write to a temporary name beside the target, then rename."""
+"""Atomic file writes: write to a temporary name beside the target, then rename.
+
+Temporary names carry the writer's process id, so a later write of the same target removes
+what a killed writer left behind.
+"""
 
 from __future__ import annotations
 
@@ -22,7 +26,8 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=suffix or path.suffix, dir=path.parent)
+    _clear_stale(path.parent, f".{path.stem}.")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.{os.getpid()}.", suffix=suffix or path.suffix, dir=path.parent)
     os.close(fd)
     tmp_path = Path(tmp)
     # mkstemp makes the file private (0600); a dataset file should be as readable as any other.
@@ -44,7 +49,8 @@ def atomic_dir(path: str | os.PathLike) -> Iterator[Path]:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
+    _clear_stale(path.parent, f".{path.name}.")
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.{os.getpid()}.", dir=path.parent))
     os.chmod(tmp, 0o777 & ~_umask())
     try:
         yield tmp
@@ -59,6 +65,29 @@ def atomic_dir(path: str | os.PathLike) -> Iterator[Path]:
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _clear_stale(folder: Path, prefix: str) -> None:
+    """Remove temporaries ``{prefix}{pid}.…`` left by a process that no longer runs (one killed
+    mid-write: SIGKILL skips every cleanup), so that a resumed run leaves a clean folder."""
+    for stale in folder.glob(f"{prefix}*"):
+        pid = stale.name[len(prefix):].split(".", 1)[0]
+        if not pid.isdigit() or int(pid) == os.getpid() or _alive(int(pid)):
+            continue
+        if stale.is_dir():
+            shutil.rmtree(stale, ignore_errors=True)
+        else:
+            stale.unlink(missing_ok=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def _umask() -> int:
