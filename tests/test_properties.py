@@ -74,3 +74,15 @@ def test_overlapping_spheres_import_as_their_union(tmp_path, seed, shift):
     else:
         scale = 1.0 / union.extents.max()
         assert abs(mesh.volume - union.volume * scale**3) < 0.01 * mesh.volume
+
+
+def test_a_short_fuzz_of_predict_finds_no_traceback(tmp_path):
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
+    from fuzz_predict import fuzz
+
+    counts = fuzz(tmp_path / "fuzz", cases=15, seed=1)
+    assert counts["cases"] == 15 and counts["tracebacks"] == 0
+    assert counts["clear errors"] > 0

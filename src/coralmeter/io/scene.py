@@ -293,9 +293,12 @@ def _check_camera(path: Path, index: int, intrinsics: dict[str, float], matrix: 
                               "translation, last row 0 0 0 1): scale the scene through \"scale\", not the cameras")
 
 
-def _resolve(root: Path, relative: str | None) -> Path | None:
+def _resolve(root: Path, relative: Any) -> Path | None:
     if relative is None:
         return None
+    if not isinstance(relative, str) or not relative:
+        raise CoralmeterError(f"{root / 'transforms.json'}: a frame's file path is {relative!r}, not a path to a file "
+                              "of the scene folder")
     path = root / relative
     if not path.exists() and path.suffix == "" and path.with_suffix(".png").exists():
         path = path.with_suffix(".png")
