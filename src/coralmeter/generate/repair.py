@@ -37,13 +37,11 @@ from scipy.spatial import cKDTree
 from skimage.measure import marching_cubes
 
 from coralmeter.errors import CoralmeterError
-from coralmeter.generate.field import largest_shell, separate_touching
+from coralmeter.generate.field import MAX_FACES, largest_shell, separate_touching
 from coralmeter.generate.geometry import normalise, scanline_estimates
 
 log = logging.getLogger(__name__)
 
-MAX_FACES = 150_000
-"""Face budget of a repaired mesh (as for generated corals)."""
 WRAP_RESOLUTIONS = (128, 384)
 """Smallest and largest wrap grid (cells along the longest side)."""
 MIN_INTERIOR_SHARE = 0.5
