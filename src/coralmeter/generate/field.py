@@ -207,6 +207,19 @@ def separate_touching(vertices: np.ndarray, faces: np.ndarray, distance: float, 
     return out
 
 
+def face_components(vertex_count: int, faces: np.ndarray) -> tuple[np.ndarray, int]:
+    """Which connected piece (through shared vertices) each face belongs to, numbered 0…count-1.
+
+    Shape:
+        faces: (F, 3); returns: (F,) labels and their count.
+    """
+    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]]])
+    graph = sparse.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(vertex_count,) * 2)
+    _, label = csgraph.connected_components(graph, directed=False)
+    used, face_label = np.unique(label[faces[:, 0]], return_inverse=True)
+    return face_label.reshape(-1), len(used)
+
+
 def largest_shell(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The connected shell of a closed mesh that encloses the largest volume, reindexed.
 
@@ -214,13 +227,10 @@ def largest_shell(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, 
     keeping this one leaves a single solid with its voids filled. Done here with a sparse
     graph, because manifold3d's ``decompose`` is slow when noise leaves hundreds of specks.
     """
-    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]]])
-    graph = sparse.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(len(vertices),) * 2)
-    count, label = csgraph.connected_components(graph, directed=False)
+    shell, count = face_components(len(vertices), faces)
     if count == 1:
         return vertices, faces
     a, b, c = (vertices[faces[:, k]] for k in range(3))
-    shell = label[faces[:, 0]]
     volume = np.bincount(shell, weights=np.einsum("ij,ij->i", a, np.cross(b, c)), minlength=count)
     keep = faces[shell == volume.argmax()]
     used, inverse = np.unique(keep, return_inverse=True)

@@ -37,7 +37,7 @@ from scipy.spatial import cKDTree
 from skimage.measure import marching_cubes
 
 from coralmeter.errors import CoralmeterError
-from coralmeter.generate.field import MAX_FACES, largest_shell, separate_touching
+from coralmeter.generate.field import MAX_FACES, face_components, largest_shell, separate_touching
 from coralmeter.generate.geometry import normalise, scanline_estimates
 
 log = logging.getLogger(__name__)
@@ -92,21 +92,6 @@ class RepairReport:
 
     def to_dict(self) -> dict:
         return asdict(self)
-
-
-def _bodies(mesh: trimesh.Trimesh) -> tuple[np.ndarray, int]:
-    """Body label of each face (connected through shared vertices) and the number of bodies."""
-    from scipy import sparse
-    from scipy.sparse import csgraph
-
-    faces = mesh.faces
-    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]]])
-    graph = sparse.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(len(mesh.vertices),) * 2)
-    count, label = csgraph.connected_components(graph, directed=False)
-    used = np.unique(label[faces[:, 0]])
-    relabel = np.full(count, -1)
-    relabel[used] = np.arange(len(used))
-    return relabel[label[faces[:, 0]]], len(used)
 
 
 def _edge_stats(mesh: trimesh.Trimesh, label: np.ndarray) -> tuple[np.ndarray, int]:
@@ -324,7 +309,7 @@ def repair(mesh: trimesh.Trimesh, max_faces: int = MAX_FACES, resolution: int | 
         CoralmeterError: for a mesh that no step makes a trustworthy volume, with the reason.
     """
     mesh = normalise(mesh.copy())
-    label, bodies = _bodies(mesh)
+    label, bodies = face_components(len(mesh.vertices), mesh.faces)
     counts, open_bodies = _edge_stats(mesh, label)
     area_before = float(mesh.area)
     faces_in = len(mesh.faces)
