@@ -3,7 +3,8 @@
 Every masked pixel with a depth is unprojected to the world; the clouds of all views are
 merged. Confidence comes from geometry alone: how squarely the view sees the surface
 (|cos| between the viewing ray and the normal of the depth map) times how well the other
-views agree that a surface is there. An optional noise model makes the clean render-depth
+views agree that a surface is there (times the stereo confidence of a photo scene's depth
+maps). An optional noise model makes the clean render-depth
 cloud look like a learned point map (VGGT-like), for training models that must cope with one.
 """
 
@@ -93,6 +94,10 @@ def extract_depth(scene_dir: str | Path, options: DepthOptions | None = None) ->
             depth, noise_confidence = apply_depth_noise(depth, mask, options.noise_model, rng=np.random.default_rng([options.seed, index]))
         else:
             noise_confidence = np.ones_like(depth)
+        stereo_confidence = frame.load_depth_confidence()
+        if stereo_confidence is not None:
+            # Photo scenes: how sure multi-view stereo is of each pixel's depth.
+            noise_confidence = noise_confidence * stereo_confidence
         depths.append(depth)
         masks.append((mask & (depth > 0), noise_confidence))
     neighbours = _nearest_views([frame.camera for frame in frames], options.agreement_views)

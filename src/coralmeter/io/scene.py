@@ -125,6 +125,8 @@ class Frame:
     image_path: Path | None = None
     mask_path: Path | None = None
     depth_path: Path | None = None
+    confidence_path: Path | None = None
+    """Per-pixel confidence of the depth map in [0, 1] (photo scenes: stereo's), when the scene has one."""
 
     def load_image(self) -> np.ndarray:
         """(H, W, 3) uint8 RGB.
@@ -171,6 +173,29 @@ class Frame:
             raise CoralmeterError(f"{self.depth_path} holds NaN, infinite or negative depths: "
                                   "write 0 where there is no surface")
         return depth
+
+    def load_depth_confidence(self) -> np.ndarray | None:
+        """(H, W) float32 confidence of the depth map in [0, 1], or None when the scene has none.
+
+        Raises:
+            CoralmeterError: naming the file when it is missing, unreadable, not of the
+                camera's size, or holds values outside [0, 1].
+        """
+        if self.confidence_path is None:
+            return None
+        redo = "reconstruct the scene again or remove depth_confidence_path"
+        try:
+            confidence = np.load(self.confidence_path, allow_pickle=False)
+        except (OSError, ValueError, EOFError) as error:
+            raise CoralmeterError(f"{self.confidence_path} is not a readable .npy confidence map "
+                                  f"({type(error).__name__}): {redo}") from error
+        if confidence.shape != (self.camera.height, self.camera.width):
+            raise CoralmeterError(f"{self.confidence_path} is not of the camera's size "
+                                  f"{self.camera.width}x{self.camera.height}: {redo}")
+        confidence = confidence.astype(np.float32)
+        if not (np.isfinite(confidence).all() and confidence.min(initial=0) >= 0 and confidence.max(initial=0) <= 1):
+            raise CoralmeterError(f"{self.confidence_path} holds values outside [0, 1]: {redo}")
+        return confidence
 
 
 @dataclass
@@ -245,6 +270,7 @@ def load_scene(root: str | Path) -> Scene:
             image_path=_resolve(root, raw.get("file_path")),
             mask_path=_resolve(root, raw.get("mask_path")),
             depth_path=_resolve(root, raw.get("depth_file_path")),
+            confidence_path=_resolve(root, raw.get("depth_confidence_path")),
         ))
     if not frames:
         raise CoralmeterError(f"{path} has no frames")

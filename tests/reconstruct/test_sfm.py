@@ -1,0 +1,115 @@
+"""Structure from motion: axis conventions, alignment to the scene's axes, pose errors, refusals."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from coralmeter.errors import CoralmeterError
+from coralmeter.io.scene import Camera
+from coralmeter.reconstruct.sfm import (
+    SCENE_CAMERA_DISTANCE, Intrinsics, SfmOptions, align_to_scene, camera_to_opencv_pose, convergence_point,
+    opencv_pose_to_camera, pose_errors, up_direction,
+)
+from coralmeter.render.cameras import look_at
+
+
+def ring(count: int = 12, elevation_deg: float = 30.0, distance: float = 3.0, centre=(0.0, 0.0, 0.0)) -> list[Camera]:
+    elevation = np.radians(elevation_deg)
+    cameras = []
+    for azimuth in np.linspace(0, 2 * np.pi, count, endpoint=False):
+        eye = np.asarray(centre) + distance * np.array([np.cos(elevation) * np.cos(azimuth),
+                                                        np.cos(elevation) * np.sin(azimuth), np.sin(elevation)])
+        cameras.append(Camera(64, 48, 60.0, 60.0, 32.0, 24.0, look_at(eye, np.asarray(centre, float))))
+    return cameras
+
+
+def random_similarity(seed: int) -> tuple[np.ndarray, float, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    if np.linalg.det(q) < 0:
+        q[:, 0] *= -1
+    return q, float(rng.uniform(0.2, 5.0)), rng.normal(size=3) * 4
+
+
+def moved(camera: Camera, rotation: np.ndarray, scale: float, shift: np.ndarray) -> Camera:
+    matrix = np.eye(4)
+    matrix[:3, :3] = rotation @ camera.camera_to_world[:3, :3]
+    matrix[:3, 3] = scale * rotation @ camera.position + shift
+    return Camera(camera.width, camera.height, camera.fl_x, camera.fl_y, camera.cx, camera.cy, matrix)
+
+
+def test_opencv_pose_round_trip_and_projection_agree():
+    intrinsics = Intrinsics(64, 48, 60.0, 58.0, 31.0, 25.0)
+    camera = ring(5)[2]
+    camera = Camera(64, 48, 60.0, 58.0, 31.0, 25.0, camera.camera_to_world)
+    rotation, translation = camera_to_opencv_pose(camera)
+    back = opencv_pose_to_camera(rotation, translation, intrinsics)
+    np.testing.assert_allclose(back.camera_to_world, camera.camera_to_world, atol=1e-12)
+    # The OpenCV pose projects like our camera: x = K (R X + t), +y down.
+    points = np.random.default_rng(0).normal(scale=0.3, size=(20, 3))
+    cam = points @ rotation.T + translation
+    assert (cam[:, 2] > 0).all()
+    uv_cv = (cam @ camera.intrinsics.T)[:, :2] / cam[:, 2:3]
+    uv, depth = camera.project(points)
+    np.testing.assert_allclose(uv, uv_cv, atol=1e-9)
+    np.testing.assert_allclose(depth, cam[:, 2], atol=1e-12)
+
+
+def test_convergence_point_and_up_of_a_ring():
+    cameras = ring(10, centre=(0.3, -0.2, 0.1))
+    np.testing.assert_allclose(convergence_point(cameras), [0.3, -0.2, 0.1], atol=1e-9)
+    np.testing.assert_allclose(up_direction(cameras, convergence_point(cameras)), [0, 0, 1], atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_align_undoes_an_arbitrary_similarity(seed):
+    """COLMAP's world is arbitrary: alignment brings the colony to the origin, +Z up, fixed camera distance."""
+    truth = ring(12)
+    rotation, scale, shift = random_similarity(seed)
+    arbitrary = [moved(camera, rotation, scale, shift) for camera in truth]
+    points = np.random.default_rng(seed).normal(scale=0.2, size=(50, 3))
+    aligned, aligned_points, similarity = align_to_scene(arbitrary, points * scale @ rotation.T + shift)
+    for camera in aligned:
+        assert camera.position[2] > 0, "cameras above the colony"
+        assert np.isclose(np.linalg.norm(camera.position), SCENE_CAMERA_DISTANCE)
+    np.testing.assert_allclose(convergence_point(aligned), 0.0, atol=1e-9)
+    errors = pose_errors(aligned, truth)
+    assert errors["rotation_deg_max"] < 1e-4 and errors["centre_max"] < 1e-9 and not errors["mirrored"]
+    # Points move with the cameras: the ratio of distances is kept.
+    factor = SCENE_CAMERA_DISTANCE / 3.0
+    np.testing.assert_allclose(np.linalg.norm(aligned_points[0] - aligned_points[1]),
+                               factor * np.linalg.norm(points[0] - points[1]), rtol=1e-9)
+
+
+def test_up_of_cameras_on_a_line_falls_back_to_their_up_axes():
+    cameras = ring(12)[:2]
+    up = up_direction(cameras, np.zeros(3))
+    assert up[2] > 0.8
+
+
+def test_pose_errors_sees_rotation_noise():
+    truth = ring(12)
+    noisy = []
+    rng = np.random.default_rng(3)
+    for camera in truth:
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        angle = np.radians(1.0)
+        skew = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+        turn = np.eye(3) + np.sin(angle) * skew + (1 - np.cos(angle)) * skew @ skew
+        matrix = camera.camera_to_world.copy()
+        matrix[:3, :3] = matrix[:3, :3] @ turn
+        noisy.append(Camera(64, 48, 60.0, 60.0, 32.0, 24.0, matrix))
+    errors = pose_errors(noisy, truth)
+    assert errors["rotation_deg_median"] == pytest.approx(1.0, abs=1e-6)
+    assert pose_errors(truth[:2], truth) == {"registered": 2}
+
+
+def test_options_refuse_unknown_choices():
+    with pytest.raises(CoralmeterError, match="--mapper 'glomap' is unknown: choose one of auto, incremental, global"):
+        SfmOptions(mapper="glomap").validate()
+    with pytest.raises(CoralmeterError, match="camera-model"):
+        SfmOptions(camera_model="FISHEYE").validate()
+    with pytest.raises(CoralmeterError, match="max_reprojection_px"):
+        SfmOptions(max_reprojection_px=0).validate()
