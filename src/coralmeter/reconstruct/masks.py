@@ -1,0 +1,614 @@
+"""Masks of the colony in photos: a plain backdrop, or GrabCut seeded from the colony's SfM points.
+
+A colony photographed on a plain backdrop (a black or white cloth, a blue board) is cut out
+by its colour distance to the backdrop, which is estimated from the image border as a smooth
+(quadratic) field so uneven light and vignetting do not show as coral. A colony on the reef
+has no such border: there the sparse points of structure from motion tell which pixels are
+colony (points above the ground plane near where the cameras look) and which are not (the
+ground), and GrabCut grows the mask from those seeds.
+
+The backdrop threshold sits just above the noise, not midway between backdrop and colony, so
+pixels that mix the two at the colony's edge count as colony: a silhouette a little too large
+only loosens a visual hull, one too small carves away true coral.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from coralmeter.errors import CoralmeterError, MissingExtraError
+from coralmeter.io.scene import Camera
+
+logger = logging.getLogger(__name__)
+
+BORDER_SHARE = 0.01
+"""Width of the border band the backdrop is estimated from, as a share of the image's smaller side (at least 2 px)."""
+BACKDROP_NOISE_MAX = 4.0
+"""Largest noise (per Lab channel, 8-bit units) of the border left by a smooth fit for the backdrop to be plain."""
+BACKDROP_INLIERS_MIN = 0.7
+"""Least share of the border matching the fitted backdrop (the rest may be colony cut by the frame)."""
+BORDER_RUNS_MAX = 10
+"""Most stretches of the border off the backdrop: a colony cut by the frame makes a few, a textured
+background dozens, even where its colours are calm enough to pass the noise test."""
+WEAK_THRESHOLD_MIN = 6.0
+"""Least colour distance (8-bit Lab units) from the backdrop for a pixel to be colony."""
+WEAK_THRESHOLD_SIGMAS = 5.0
+"""Colour distance, in the border's noise levels, a colony pixel must be from the backdrop."""
+SPECK_SHARE = 1e-4
+"""Connected pieces of mask, and holes in it, smaller than this share of the image (at least 4 px) are noise."""
+GROUND_TOLERANCE = 0.01
+"""Distance from the ground plane of ground points, as a share of the median camera distance."""
+GROUND_TILT_MAX_DEG = 30.0
+"""Steepest ground plane accepted, degrees from horizontal (world +Z is up)."""
+GROUND_INLIERS_MIN = 0.05
+"""Least share of the points on a plane for it to be the ground."""
+COLONY_MARGIN_SIGMAS = 4.0
+"""Colony points lie this many times the ground points' scatter about the ground plane above it, or more..."""
+COLONY_MARGIN_MIN = 0.5
+"""...and at least this many ground tolerances."""
+FOOT_RADIUS = 4.0
+"""Ground points closer than this to a colony point, in ground tolerances, are the colony's foot: GrabCut decides."""
+CONTRADICTED_SHARE = 0.25
+"""A backdrop mask with more than this share of its area far from every colony point is rejected."""
+FRAME_MARGIN = 1.25
+"""Colony points lie within this multiple of the radius the cameras frame around where they look."""
+GRABCUT_MAX_SIDE = 1024
+"""GrabCut runs on photos shrunk to this longer side (its cost grows with the pixels, its result barely)."""
+GRABCUT_ITERATIONS = 5
+COLOUR_NEIGHBOURS = 10
+"""Colour neighbours that vote on whether a colony seed looks like background."""
+PROBABLE_COLONY_BAND = 1.0
+"""Pixels this close to a colony seed, in seed spacings, start GrabCut as probable colony."""
+PROBABLE_BACKGROUND_BAND = 4.0
+"""Pixels farther than this from every colony seed, in seed spacings, are background for sure..."""
+SURE_BACKGROUND_SHARE = 0.02
+"""...and farther than this share of the image diagonal: structure from motion leaves patches of
+colony without points (no texture), and GrabCut must be free to fill them."""
+SUSPICIOUS_AREA_RATIO = 4.0
+"""A mask whose area is more than this factor from the median mask's is reported suspicious."""
+FULL_SHARE = 0.95
+"""A mask covering more than this share of its photo is reported full."""
+
+_RANSAC_TRIALS = 500
+_LAB_NOISE_FROM_MEDIAN = 1.5382
+"""Median of the length of a 3-vector of unit normal noise: turns a median colour distance into a noise level."""
+
+
+def _cv2():
+    try:
+        import cv2
+    except ImportError as error:
+        raise MissingExtraError("opencv-python-headless", "photos", "masks from photos") from error
+    return cv2
+
+
+def backdrop_mask(image: np.ndarray) -> tuple[np.ndarray, dict[str, Any]] | None:
+    """Colony mask of a photo on a plain backdrop of any colour.
+
+    The backdrop is a quadratic colour field (CIE Lab) fitted robustly to the image border; a
+    pixel is colony when its colour distance to that field is above both a noise threshold
+    and, for its connected piece, somewhere above Otsu's threshold (hysteresis), after which
+    specks are dropped and pinholes filled.
+
+    Args:
+        image: the photo, RGB (or grey) uint8.
+
+    Shape:
+        image: (H, W, 3) or (H, W).
+        returns: (H, W) bool mask, True on the colony.
+
+    Returns:
+        The mask and how it was made (backdrop colour, noise, thresholds, share of the border
+        on the backdrop), or None when the border is not a plain backdrop.
+    """
+    cv2 = _cv2()
+    rgb = _rgb(image)
+    height, width = rgb.shape[:2]
+    lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB).astype(np.float32)
+    band = max(2, round(BORDER_SHARE * min(height, width)))
+    border = np.zeros((height, width), dtype=bool)
+    border[:band], border[-band:], border[:, :band], border[:, -band:] = True, True, True, True
+    v, u = np.nonzero(border)
+    x, y = (u + 0.5) / width - 0.5, (v + 0.5) / height - 0.5
+    design = np.c_[np.ones_like(x), x, y, x * x, x * y, y * y]
+    colours = lab[v, u]
+    # Start from the median colour, not a least-squares fit, so colony cut by the frame does not pull it.
+    fitted = np.broadcast_to(np.median(colours, axis=0), colours.shape)
+    inliers = np.ones(len(colours), dtype=bool)
+    for _ in range(4):
+        distance = np.linalg.norm(colours - fitted, axis=1)
+        noise = float(np.median(distance[inliers])) / _LAB_NOISE_FROM_MEDIAN
+        inliers = distance <= max(WEAK_THRESHOLD_MIN, WEAK_THRESHOLD_SIGMAS * noise)
+        if inliers.sum() < design.shape[1] * 4:
+            return None
+        coefficients = np.linalg.lstsq(design[inliers], colours[inliers], rcond=None)[0]
+        fitted = design @ coefficients
+    distance = np.linalg.norm(colours - fitted, axis=1)
+    noise = float(np.median(distance[inliers])) / _LAB_NOISE_FROM_MEDIAN
+    weak = max(WEAK_THRESHOLD_MIN, WEAK_THRESHOLD_SIGMAS * noise)
+    share = float(np.mean(distance <= weak))
+    runs = _off_backdrop_runs(lab, coefficients, band // 2, weak)
+    if noise > BACKDROP_NOISE_MAX or share < BACKDROP_INLIERS_MIN or runs > BORDER_RUNS_MAX:
+        logger.debug("not a plain backdrop: border noise %.1f, %.0f %% of the border on it, %d runs off it",
+                     noise, 100 * share, runs)
+        return None
+    backdrop = _quadratic_field(coefficients, height, width)
+    distance = np.linalg.norm(lab - backdrop, axis=2)
+    otsu, _ = cv2.threshold(np.clip(distance, 0, 255).astype(np.uint8), 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    # Otsu alone splits shaded coral from lit coral on a dark backdrop; hysteresis keeps the
+    # shade wherever it joins something clearly not backdrop.
+    strong = max(float(otsu), 2.0 * weak)
+    mask = _hysteresis(cv2, distance > weak, distance > strong)
+    mask = _clean(cv2, mask)
+    centre = backdrop[height // 2, width // 2]
+    info = {
+        "backdrop_rgb": cv2.cvtColor(np.clip(centre, 0, 255).astype(np.uint8)[None, None], cv2.COLOR_LAB2RGB)[0, 0].tolist(),
+        "noise": noise, "threshold": weak, "strong_threshold": strong, "border_on_backdrop": share,
+        "border_runs_off": runs,
+    }
+    return mask, info
+
+
+def colony_points(points: np.ndarray, cameras: list[Camera]) -> np.ndarray:
+    """Which sparse points lie on the colony rather than on the ground or the background.
+
+    The ground is the plane (within 30° of horizontal, world +Z up) found by RANSAC that holds
+    the most points with the fewest below it; colony points lie clearly above it (by four times
+    the ground points' scatter), below the highest camera, within the radius the cameras frame
+    around the point their optical axes pass nearest. Without a ground plane (a colony on a plain backdrop has few points off it) every
+    point in that cylinder is colony.
+
+    Args:
+        points: sparse points of structure from motion, scene axes.
+        cameras: the cameras that took the photos, above the colony.
+
+    Shape:
+        points: (N, 3).
+        returns: (N,) bool.
+    """
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if not cameras:
+        raise CoralmeterError("no cameras: colony points are told from the ground by where the cameras look")
+    centre = _axes_convergence(cameras)
+    distances = np.array([np.linalg.norm(camera.position - centre) for camera in cameras])
+    finite = np.isfinite(points).all(axis=1)
+    ground = ground_plane(points, cameras)
+    if ground is None:
+        normal = np.array([0.0, 0.0, 1.0])
+        height, margin = np.full(len(points), np.inf), 0.0
+        logger.info("no ground plane among %d points: every point near where the cameras look is colony", len(points))
+    else:
+        normal, offset, margin = ground
+        height = points @ normal - offset
+    half_fov = np.array([min(np.arctan(camera.width / (2 * camera.fl_x)), np.arctan(camera.height / (2 * camera.fl_y)))
+                         for camera in cameras])
+    radius = FRAME_MARGIN * float(np.median(distances * np.tan(half_fov)))
+    offsets = points - centre
+    lateral = np.linalg.norm(offsets - (offsets @ normal)[:, None] * normal, axis=1)
+    # Points above every camera are noise (or fish); a colony may rise above the lowest camera.
+    below_cameras = offsets @ normal < float(np.max([(camera.position - centre) @ normal for camera in cameras]))
+    colony = finite & (height > margin) & (lateral <= radius) & below_cameras
+    logger.info("%d of %d points on the colony (ground plane %s, colony from %.3g above it, frame radius %.3g)",
+                colony.sum(), len(points), "found" if ground is not None else "none", margin, radius)
+    return colony
+
+
+def grabcut_mask(image: np.ndarray, foreground: np.ndarray, background: np.ndarray | None = None,
+                 probable: np.ndarray | None = None) -> np.ndarray:
+    """Colony mask by OpenCV's GrabCut, seeded with pixels known to be colony or not.
+
+    Around the foreground (and probable) seeds lies a band of probable colony as wide as their
+    spacing, then a wider one of probable background; pixels farther from every seed are
+    background for sure. Background seeds within the probable-colony band are dropped: ground
+    behind the colony projects there although it is hidden.
+
+    Args:
+        image: the photo, RGB (or grey) uint8.
+        foreground: pixels on the colony (e.g. colony points projected into the photo).
+        background: pixels off the colony (e.g. ground points projected); None: the image border.
+        probable: pixels that may be either (e.g. ground points at the colony's foot): they
+            widen the bands like foreground seeds but leave GrabCut to decide.
+
+    Shape:
+        image: (H, W, 3) or (H, W).
+        foreground: (N, 2) (u, v); background: (M, 2) (u, v); probable: (P, 2) (u, v).
+        returns: (H, W) bool.
+    """
+    cv2 = _cv2()
+    rgb = _rgb(image)
+    height, width = rgb.shape[:2]
+    shrink = min(1.0, GRABCUT_MAX_SIDE / max(height, width))
+    if shrink < 1.0:
+        rgb = cv2.resize(rgb, (round(width * shrink), round(height * shrink)), interpolation=cv2.INTER_AREA)
+    small_height, small_width = rgb.shape[:2]
+    seeds = _pixels(foreground, shrink, small_height, small_width)
+    if len(seeds) == 0:
+        logger.warning("no colony seed falls inside the %dx%d photo: its mask is empty", width, height)
+        return np.zeros((height, width), dtype=bool)
+    maybe = _pixels(np.empty((0, 2)) if probable is None else probable, shrink, small_height, small_width)
+    to_seed, near, far = _seed_bands(cv2, np.concatenate([seeds, maybe]), small_height, small_width)
+    labels = np.full((small_height, small_width), cv2.GC_PR_BGD, dtype=np.uint8)
+    labels[to_seed <= near] = cv2.GC_PR_FGD
+    labels[to_seed > far] = cv2.GC_BGD
+    if background is None:
+        ring = np.zeros((small_height, small_width), dtype=bool)
+        ring[0], ring[-1], ring[:, 0], ring[:, -1] = True, True, True, True
+        rows, columns = np.nonzero(ring)
+        negatives = np.c_[columns, rows]
+    else:
+        negatives = _pixels(background, shrink, small_height, small_width)
+    negatives = negatives[to_seed[negatives[:, 1], negatives[:, 0]] > near]
+    labels[negatives[:, 1], negatives[:, 0]] = cv2.GC_BGD
+    # A seed on the colony's very edge often lands a pixel outside it (reprojection error): as a
+    # sure seed it teaches GrabCut's colony model the background's colours.
+    sure = seeds[~_background_coloured(cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB), seeds, negatives)]
+    labels[sure[:, 1], sure[:, 0]] = cv2.GC_FGD
+    if not np.isin(labels, (cv2.GC_BGD, cv2.GC_PR_BGD)).any():
+        logger.warning("colony seeds cover the whole %dx%d photo: its mask is full", width, height)
+        return np.ones((height, width), dtype=bool)
+    background_model, foreground_model = np.zeros((1, 65)), np.zeros((1, 65))
+    cv2.grabCut(rgb, labels, None, background_model, foreground_model, GRABCUT_ITERATIONS, cv2.GC_INIT_WITH_MASK)
+    mask = ((labels == cv2.GC_FGD) | (labels == cv2.GC_PR_FGD)).astype(np.uint8)
+    if shrink < 1.0:
+        mask = cv2.resize(mask, (width, height), interpolation=cv2.INTER_NEAREST)
+    return _clean(cv2, mask.astype(bool))
+
+
+def auto_masks(images: list[np.ndarray], cameras: list[Camera] | None = None,
+               points: np.ndarray | None = None) -> tuple[list[np.ndarray], dict[str, Any]]:
+    """Colony masks of photos: a plain backdrop where there is one, else GrabCut from the SfM points.
+
+    With cameras and points, a backdrop mask is also checked against the colony points
+    projected into its photo: one that misses most of them, or spreads far from all of them (a
+    natural background smooth enough at the border to pass for plain), is replaced by GrabCut's.
+
+    Args:
+        images: the photos, RGB (or grey) uint8.
+        cameras: their cameras (needed when some photo has no plain backdrop).
+        points: sparse points of structure from motion (likewise).
+
+    Shape:
+        images: each (H, W, 3) or (H, W).
+        points: (N, 3).
+        returns: masks, each (H, W) bool.
+
+    Returns:
+        The masks and a report: ``method`` per photo (``backdrop`` or ``grabcut``),
+        ``area_fraction`` per photo, ``suspicious`` (photos whose mask is empty, full, or of an
+        area far from the median mask's, each ``{"photo", "area_fraction", "reason"}``),
+        ``backdrop_rejected`` (``{"photo", "reason"}`` for backdrop masks the points
+        contradicted) and, with points, ``colony_points`` (how many lie on the colony).
+
+    Raises:
+        CoralmeterError: when a photo has no plain backdrop and cameras or points are missing,
+            or no point lies on the colony.
+    """
+    if cameras is not None and len(cameras) != len(images):
+        raise CoralmeterError(f"{len(images)} photos but {len(cameras)} cameras: give one camera per photo")
+    seeds = _Seeds(points, cameras) if cameras is not None and points is not None else None
+    masks, methods, rejected = [], [], []
+    for index, image in enumerate(images):
+        plain = backdrop_mask(image)
+        projected = seeds.project(cameras[index]) if seeds is not None else None
+        if plain is not None and projected is not None:
+            reason = _contradiction(plain[0], projected[0])
+            if reason is not None:
+                logger.info("photo %d: the backdrop mask %s: GrabCut instead", index, reason)
+                rejected.append({"photo": index, "reason": reason})
+                plain = None
+        if plain is not None:
+            masks.append(plain[0])
+            methods.append("backdrop")
+            continue
+        if projected is None:
+            raise CoralmeterError(f"photo {index} has no plain backdrop, so its mask needs the cameras and sparse points "
+                                  "of structure from motion: run the reconstruction first, or give masks of your own")
+        masks.append(grabcut_mask(image, *projected))
+        methods.append("grabcut")
+    areas = [float(mask.mean()) for mask in masks]
+    report: dict[str, Any] = {"method": methods, "area_fraction": areas, "suspicious": _suspicious(areas),
+                              "backdrop_rejected": rejected}
+    if seeds is not None:
+        report["colony_points"] = len(seeds.colony)
+    for entry in report["suspicious"]:
+        logger.warning("photo %d: mask %s (%.1f %% of the photo)", entry["photo"], entry["reason"],
+                       100 * entry["area_fraction"])
+    return masks, report
+
+
+class _Seeds:
+    """A capture's sparse points split once into colony and background, projected per photo for GrabCut."""
+
+    def __init__(self, points: np.ndarray, cameras: list[Camera]):
+        points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        on_colony = colony_points(points, cameras)
+        if not on_colony.any():
+            raise CoralmeterError(f"none of the {len(points)} sparse points lies on the colony above the ground: "
+                                  "centre the colony in the photos, or give masks of your own")
+        self.colony = points[on_colony]
+        ground = points[~on_colony & np.isfinite(points).all(axis=1)]
+        # Points at the colony's foot are neither: the base's lowest points are taken as ground,
+        # and the ground there projects onto the base from low views.
+        foot = FOOT_RADIUS * GROUND_TOLERANCE * _median_distance(cameras)
+        at_foot = np.isfinite(cKDTree(self.colony).query(ground, distance_upper_bound=foot)[0])
+        self.foot, self.background = ground[at_foot], ground[~at_foot]
+
+    def project(self, camera: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Colony, background and foot seeds in the camera's photo, in ``grabcut_mask``'s order.
+
+        Shape:
+            returns: (N, 2), (M, 2) and (P, 2) (u, v).
+        """
+        return _visible(camera, self.colony), _visible(camera, self.background), _visible(camera, self.foot)
+
+
+def _rgb(image: np.ndarray) -> np.ndarray:
+    """A photo as contiguous (H, W, 3) uint8."""
+    image = np.asarray(image)
+    if image.ndim == 2:
+        image = np.repeat(image[..., None], 3, axis=2)
+    if image.ndim != 3 or image.shape[2] not in (3, 4) or image.dtype != np.uint8:
+        raise CoralmeterError(f"a photo of shape {image.shape} and type {image.dtype} is not an 8-bit RGB image: "
+                              "read photos with coralmeter's scene or photo readers")
+    return np.ascontiguousarray(image[..., :3])
+
+
+def _off_backdrop_runs(lab: np.ndarray, coefficients: np.ndarray, inset: int, threshold: float) -> int:
+    """Stretches of two pixels or more, along a loop round the image, whose colour is off the fitted backdrop.
+
+    Shape:
+        lab: (H, W, 3) Lab image; coefficients: (6, 3) of the backdrop's quadratic field.
+    """
+    height, width = lab.shape[:2]
+    columns, rows = np.arange(inset, width - inset), np.arange(inset, height - inset)
+    u = np.concatenate([columns, np.full(len(rows), width - 1 - inset), columns[::-1], np.full(len(rows), inset)])
+    v = np.concatenate([np.full(len(columns), inset), rows, np.full(len(columns), height - 1 - inset), rows[::-1]])
+    x, y = (u + 0.5) / width - 0.5, (v + 0.5) / height - 0.5
+    fitted = np.c_[np.ones_like(x), x, y, x * x, x * y, y * y] @ coefficients
+    off = np.linalg.norm(lab[v, u] - fitted, axis=1) > threshold
+    off &= np.roll(off, 1) | np.roll(off, -1)
+    if off.all():
+        return 1
+    return int(np.sum(off & ~np.roll(off, 1)))
+
+
+def _quadratic_field(coefficients: np.ndarray, height: int, width: int) -> np.ndarray:
+    """Evaluate ``[1, x, y, x², xy, y²] @ coefficients`` on every pixel centre without a per-pixel design matrix.
+
+    Shape:
+        coefficients: (6, C).
+        returns: (H, W, C) float32.
+    """
+    x = ((np.arange(width) + 0.5) / width - 0.5)[None, :, None]
+    y = ((np.arange(height) + 0.5) / height - 0.5)[:, None, None]
+    c = coefficients.astype(np.float32)
+    return (c[0] + c[1] * x + c[3] * x * x) + (c[2] * y + c[5] * y * y) + c[4] * (y * x)
+
+
+def _hysteresis(cv2, weak: np.ndarray, strong: np.ndarray) -> np.ndarray:
+    """Connected pieces of ``weak`` that hold some pixel of ``strong``."""
+    count, labels = cv2.connectedComponents(weak.astype(np.uint8), connectivity=8)
+    keep = np.zeros(count, dtype=bool)
+    keep[np.unique(labels[strong & weak])] = True
+    keep[0] = False
+    return keep[labels]
+
+
+def _clean(cv2, mask: np.ndarray) -> np.ndarray:
+    """Drop pieces of mask smaller than a speck and fill holes smaller than one.
+
+    Larger holes stay: tabular and branching colonies show the backdrop through them. There is
+    no morphological opening or closing: opening erases the thinnest branches, closing fills
+    the narrow gaps between them, and the pieces and holes they would remove are the specks.
+    """
+    speck = max(4, round(SPECK_SHARE * mask.size))
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    keep = stats[:, cv2.CC_STAT_AREA] >= speck
+    keep[0] = False
+    mask = keep[labels]
+    _, labels, stats, _ = cv2.connectedComponentsWithStats((~mask).astype(np.uint8), connectivity=4)
+    height, width = mask.shape
+    touches = ((stats[:, cv2.CC_STAT_LEFT] == 0) | (stats[:, cv2.CC_STAT_TOP] == 0)
+               | (stats[:, cv2.CC_STAT_LEFT] + stats[:, cv2.CC_STAT_WIDTH] == width)
+               | (stats[:, cv2.CC_STAT_TOP] + stats[:, cv2.CC_STAT_HEIGHT] == height))
+    fill = (stats[:, cv2.CC_STAT_AREA] < speck) & ~touches
+    fill[0] = False
+    return mask | fill[labels]
+
+
+def _axes_convergence(cameras: list[Camera]) -> np.ndarray:
+    """The point nearest (least squares) to every camera's optical axis.
+
+    Shape:
+        returns: (3,).
+    """
+    system, target = np.zeros((3, 3)), np.zeros(3)
+    for camera in cameras:
+        forward = camera.forward
+        projector = np.eye(3) - np.outer(forward, forward)
+        system += projector
+        target += projector @ camera.position
+    if np.linalg.cond(system) > 1e8:
+        raise CoralmeterError("the cameras' optical axes are parallel: photograph the colony from several sides")
+    return np.linalg.solve(system, target)
+
+
+def ground_plane(points: np.ndarray, cameras: list[Camera]) -> tuple[np.ndarray, float, float] | None:
+    """The ground the colony stands on, from sparse SfM points, or None (a plain backdrop has none).
+
+    Shape:
+        points: (N, 3) scene axes, +Z up.
+        returns: unit normal (3,) pointing up, offset d of the plane ``n . x = d``, and the height
+        above it where coral begins (the ground's own roughness, not a fixed share of the scene).
+    """
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    centre = _axes_convergence(cameras)
+    tolerance = GROUND_TOLERANCE * float(np.median([np.linalg.norm(camera.position - centre) for camera in cameras]))
+    plane = _ground_plane(points[np.isfinite(points).all(axis=1)], tolerance)
+    if plane is None:
+        return None
+    normal, offset, scatter = plane
+    return normal, offset, max(COLONY_MARGIN_MIN * tolerance, COLONY_MARGIN_SIGMAS * scatter)
+
+
+def _ground_plane(points: np.ndarray, tolerance: float) -> tuple[np.ndarray, float, float] | None:
+    """The ground: RANSAC plane near horizontal with the most points on it and the fewest below.
+
+    Points below count against a plane three times: the top of a tabular colony is a large
+    plane too, but the colony's stalk and the ground lie under it.
+
+    Shape:
+        points: (N, 3).
+        returns: unit normal (3,) pointing up, offset d of the plane ``n . x = d`` and the robust
+        scatter (standard deviation) of the points on it; or None.
+    """
+    if len(points) < 10:
+        return None
+    rng = np.random.default_rng(0)
+    min_up = np.cos(np.radians(GROUND_TILT_MAX_DEG))
+    triples = points[rng.integers(0, len(points), (_RANSAC_TRIALS, 3))]
+    normals = np.cross(triples[:, 1] - triples[:, 0], triples[:, 2] - triples[:, 0])
+    lengths = np.linalg.norm(normals, axis=1)
+    valid = lengths > 0
+    normals[valid] /= lengths[valid, None]
+    normals *= np.sign(normals[:, 2:3] + (normals[:, 2:3] == 0))
+    valid &= normals[:, 2] >= min_up
+    best, best_score = None, -np.inf
+    for normal, anchor in zip(normals[valid], triples[valid, 0]):
+        height = (points - anchor) @ normal
+        score = np.sum(np.abs(height) <= tolerance) - 3 * np.sum(height < -3 * tolerance)
+        if score > best_score:
+            best, best_score = (normal, float(anchor @ normal)), score
+    if best is None:
+        return None
+    normal, offset = best
+    for _ in range(3):
+        on_plane = points[np.abs(points @ normal - offset) <= tolerance]
+        centroid = on_plane.mean(axis=0)
+        refined = np.linalg.svd(on_plane - centroid, full_matrices=False)[2][-1]
+        normal = refined * np.sign(refined[2])
+        offset = float(centroid @ normal)
+    residual = points @ normal - offset
+    on_plane = np.abs(residual) <= tolerance
+    if on_plane.sum() < max(10, GROUND_INLIERS_MIN * len(points)) or normal[2] < min_up:
+        return None
+    return normal, offset, 1.4826 * float(np.median(np.abs(residual[on_plane])))
+
+
+def _visible(camera: Camera, points: np.ndarray) -> np.ndarray:
+    """Projections of the points in front of the camera that fall inside its photo.
+
+    Shape:
+        points: (N, 3).
+        returns: (M, 2) (u, v).
+    """
+    uv, depth = camera.project(points)
+    inside = (depth > 0) & (uv[:, 0] >= 0) & (uv[:, 0] < camera.width) & (uv[:, 1] >= 0) & (uv[:, 1] < camera.height)
+    return uv[inside]
+
+
+def _pixels(uv: np.ndarray, shrink: float, height: int, width: int) -> np.ndarray:
+    """Unique pixel indices (column, row) of (u, v) positions, in an image shrunk by ``shrink``.
+
+    Shape:
+        uv: (N, 2).
+        returns: (M, 2) int.
+    """
+    uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+    uv = uv[np.isfinite(uv).all(axis=1)]
+    # Pixel i spans u in [i, i + 1): its centre is at i + 0.5.
+    pixels = np.floor(uv * shrink).astype(np.int64)
+    inside = (pixels[:, 0] >= 0) & (pixels[:, 0] < width) & (pixels[:, 1] >= 0) & (pixels[:, 1] < height)
+    return np.unique(pixels[inside], axis=0)
+
+
+def _background_coloured(lab: np.ndarray, seeds: np.ndarray, negatives: np.ndarray) -> np.ndarray:
+    """Which colony seeds have a colour more like the background seeds' than the other colony seeds'.
+
+    Each seed's nearest colours among as many background as colony seeds vote (k nearest neighbours).
+
+    Shape:
+        lab: (H, W, 3) uint8 Lab image; seeds, negatives: (N, 2) and (M, 2) pixel indices (column, row).
+        returns: (N,) bool.
+    """
+    if len(negatives) == 0 or len(seeds) < 2:
+        return np.zeros(len(seeds), dtype=bool)
+    rng = np.random.default_rng(0)
+    count = min(len(seeds), len(negatives))
+    negatives = negatives[rng.choice(len(negatives), count, replace=False)]
+    colours = lab[seeds[:, 1], seeds[:, 0]].astype(np.float32)
+    references = np.concatenate([colours, lab[negatives[:, 1], negatives[:, 0]].astype(np.float32)])
+    is_background = np.r_[np.zeros(len(colours), dtype=bool), np.ones(count, dtype=bool)]
+    k = min(COLOUR_NEIGHBOURS, len(references) - 1)
+    # The nearest reference of a colony seed is the seed itself: skip it.
+    _, index = cKDTree(references).query(colours, k=k + 1)
+    return is_background[index[:, 1:]].mean(axis=1) > 0.5
+
+
+def _seed_bands(cv2, seeds: np.ndarray, height: int, width: int) -> tuple[np.ndarray, float, float]:
+    """Distance of every pixel to the nearest seed, and the radii of the probable-colony and probable-background bands.
+
+    Shape:
+        seeds: (N, 2) pixel indices (column, row), N >= 1.
+        returns: (H, W) float32 distances, pixels; near and far radii, pixels.
+    """
+    seed_image = np.ones((height, width), dtype=np.uint8)
+    seed_image[seeds[:, 1], seeds[:, 0]] = 0
+    spacing = _spacing(seeds)
+    near = max(2.0, PROBABLE_COLONY_BAND * spacing)
+    far = max(SURE_BACKGROUND_SHARE * np.hypot(height, width), PROBABLE_BACKGROUND_BAND * spacing)
+    return cv2.distanceTransform(seed_image, cv2.DIST_L2, 5), near, far
+
+
+def _contradiction(mask: np.ndarray, colony_uv: np.ndarray) -> str | None:
+    """Why the colony points projected into a photo contradict its backdrop mask, or None.
+
+    Shape:
+        mask: (H, W) bool; colony_uv: (N, 2) (u, v).
+    """
+    height, width = mask.shape
+    seeds = _pixels(colony_uv, 1.0, height, width)
+    if len(seeds) == 0 or not mask.any():
+        return None
+    if mask[seeds[:, 1], seeds[:, 0]].mean() < 0.5:
+        return "misses most colony points"
+    to_seed, _, far = _seed_bands(_cv2(), seeds, height, width)
+    share = float((to_seed[mask] > far).mean())
+    if share > CONTRADICTED_SHARE:
+        return f"lies {100 * share:.0f} % far from every colony point"
+    return None
+
+
+def _median_distance(cameras: list[Camera]) -> float:
+    """Median distance of the cameras from the point their optical axes pass nearest."""
+    centre = _axes_convergence(cameras)
+    return float(np.median([np.linalg.norm(camera.position - centre) for camera in cameras]))
+
+
+def _spacing(pixels: np.ndarray) -> float:
+    """Median distance from each seed pixel to its nearest other seed (1 for a lone seed)."""
+    if len(pixels) < 2:
+        return 1.0
+    distances, _ = cKDTree(pixels).query(pixels, k=2)
+    return float(np.median(distances[:, 1]))
+
+
+def _suspicious(areas: list[float]) -> list[dict[str, Any]]:
+    """Photos whose mask is empty, full, or far from the median mask in area."""
+    median = float(np.median(areas)) if areas else 0.0
+    flagged = []
+    for photo, area in enumerate(areas):
+        reason = None
+        if area == 0.0:
+            reason = "empty"
+        elif area > FULL_SHARE:
+            reason = "full"
+        elif median > 0 and not 1 / SUSPICIOUS_AREA_RATIO <= area / median <= SUSPICIOUS_AREA_RATIO:
+            reason = f"{area / median:.2f} times the median area"
+        if reason:
+            flagged.append({"photo": photo, "area_fraction": area, "reason": reason})
+    return flagged

@@ -1,0 +1,223 @@
+"""Colony masks: plain backdrops, colony points vs the ground, GrabCut from projected points, auto_masks' report.
+
+A toy branching colony is rendered on black; its true masks composite it over plain backdrops
+and over a textured seabed (``benchmarks/masks_iou.py`` does the same on full-size scenes).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from coralmeter.errors import CoralmeterError, MissingExtraError
+from coralmeter.io.scene import Camera, load_scene
+from coralmeter.reconstruct import masks
+from coralmeter.reconstruct.masks import auto_masks, backdrop_mask, colony_points, grabcut_mask
+from coralmeter.render import RenderConfig, render_scene
+from coralmeter.render.cameras import look_at
+
+pytest.importorskip("cv2")
+sys.path.insert(0, str(Path(__file__).parents[2] / "benchmarks"))
+from masks_iou import PLAIN, capture, composite, iou  # noqa: E402
+
+
+def _toy_colony() -> trimesh.Trimesh:
+    """A trunk with five tilted branches: gaps between branches, thin parts, a foot on the ground."""
+    parts = [trimesh.creation.capsule(height=0.6, radius=0.07)]
+    for index in range(5):
+        branch = trimesh.creation.capsule(height=0.45, radius=0.04)
+        azimuth = 2 * np.pi * index / 5
+        branch.apply_translation([0, 0, 0.225])
+        branch.apply_transform(trimesh.transformations.rotation_matrix(0.7, [-np.sin(azimuth), np.cos(azimuth), 0]))
+        branch.apply_translation([0, 0, 0.1 + 0.05 * index])
+        parts.append(branch)
+    mesh = trimesh.util.concatenate(parts)
+    mesh.apply_translation(-mesh.bounds.mean(axis=0))
+    mesh.apply_scale(1 / mesh.extents.max())
+    mesh.visual.vertex_colors = np.tile([205, 195, 150, 255], (len(mesh.vertices), 1)).astype(np.uint8)
+    return mesh
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory):
+    root = tmp_path_factory.mktemp("masks") / "toy"
+    render_scene(_toy_colony(), root, RenderConfig(width=320, height=240, views=8), seed=3)
+    return capture(load_scene(root).frames, np.random.default_rng(0))
+
+
+@pytest.fixture(scope="module")
+def seabed(scene):
+    return composite(scene, "seabed", np.random.default_rng(1))
+
+
+@pytest.mark.parametrize("colour", sorted(PLAIN))
+def test_backdrop_mask_cuts_out_the_colony_on_plain_backdrops(scene, colour):
+    photos = composite(scene, colour, np.random.default_rng(2))
+    for photo, truth in zip(photos, scene.truths):
+        result = backdrop_mask(photo)
+        assert result is not None
+        mask, info = result
+        assert mask.shape == truth.shape and mask.dtype == bool
+        assert iou(mask, truth) >= 0.95
+        assert np.allclose(info["backdrop_rgb"], PLAIN[colour], atol=25)
+
+
+def test_backdrop_mask_keeps_a_colony_cut_by_the_frame(scene):
+    photo, truth = composite(scene, "blue", np.random.default_rng(3))[0], scene.truths[0]
+    rows = np.nonzero(truth.any(axis=1))[0]
+    cut = slice(0, (rows[0] + rows[-1]) // 2)  # the frame's bottom edge crosses the colony
+    mask, info = backdrop_mask(photo[cut])
+    assert iou(mask, truth[cut]) >= 0.95
+    assert info["border_on_backdrop"] < 1.0
+
+
+def test_backdrop_mask_of_an_empty_backdrop_is_empty():
+    photo = np.clip(np.random.default_rng(4).normal(60, 2, (120, 160, 3)), 0, 255).astype(np.uint8)
+    mask, _ = backdrop_mask(photo)
+    assert not mask.any()
+
+
+def test_backdrop_mask_refuses_a_natural_background(seabed):
+    assert all(backdrop_mask(photo) is None for photo in seabed)
+
+
+def test_backdrop_mask_reads_grey_photos(scene):
+    grey = composite(scene, "black", np.random.default_rng(5))[1].mean(axis=2).astype(np.uint8)
+    mask, _ = backdrop_mask(grey)
+    assert iou(mask, scene.truths[1]) >= 0.95
+
+
+@pytest.mark.parametrize("photo", [np.zeros((10, 10, 3), dtype=np.float32), np.zeros((10, 10, 2), dtype=np.uint8),
+                                   np.zeros(10, dtype=np.uint8)])
+def test_masks_refuse_what_is_not_a_photo(photo):
+    with pytest.raises(CoralmeterError, match="not an 8-bit RGB image"):
+        backdrop_mask(photo)
+
+
+def _is_colony(scene, points: np.ndarray) -> np.ndarray:
+    """Ground truth for the benchmark's points: the colony's lie off the seabed's rough plane."""
+    return points[:, 2] > scene.ground_z + 0.03
+
+
+def test_colony_points_split_colony_from_ground(scene):
+    truth = _is_colony(scene, scene.points)
+    found = colony_points(scene.points, scene.cameras)
+    assert found.shape == truth.shape and found.dtype == bool
+    assert (found & truth).sum() / truth.sum() >= 0.95
+    assert (found & ~truth).sum() <= 0.01 * found.sum()
+
+
+def test_colony_points_leave_out_things_far_from_the_colony(scene):
+    rock = np.random.default_rng(6).normal([2.0, 0.0, scene.ground_z + 0.3], 0.1, (300, 3))
+    found = colony_points(np.concatenate([scene.points, rock]), scene.cameras)
+    assert not found[-len(rock):].any()
+
+
+def test_colony_points_without_ground_keep_the_colony(scene):
+    colony = scene.points[_is_colony(scene, scene.points)]
+    assert colony_points(colony, scene.cameras).mean() >= 0.95
+
+
+def _ring(count: int = 8, distance: float = 2.5, elevation_deg: float = 35.0) -> list[Camera]:
+    cameras = []
+    for index in range(count):
+        azimuth = 2 * np.pi * index / count
+        eye = distance * np.array([np.cos(azimuth) * np.cos(np.radians(elevation_deg)),
+                                   np.sin(azimuth) * np.cos(np.radians(elevation_deg)), np.sin(np.radians(elevation_deg))])
+        cameras.append(Camera(320, 240, 300.0, 300.0, 160.0, 120.0, look_at(eye, np.zeros(3))))
+    return cameras
+
+
+def test_colony_points_do_not_take_a_tabular_top_for_the_ground():
+    rng = np.random.default_rng(7)
+    radius, angle = np.sqrt(rng.uniform(0, 0.25, 3000)), rng.uniform(0, 2 * np.pi, 3000)
+    plate = np.c_[radius * np.cos(angle), radius * np.sin(angle), np.full(3000, 0.2)]
+    stalk = np.c_[rng.normal(0, 0.03, (400, 2)), rng.uniform(-0.3, 0.2, 400)]
+    ground = np.c_[rng.uniform(-2, 2, (1500, 2)), np.full(1500, -0.3)]
+    points = np.concatenate([plate, stalk, ground]) + rng.normal(0, 0.002, (4900, 3))
+    found = colony_points(points, _ring())
+    assert found[:3000].mean() >= 0.99
+    assert not found[-1500:].any()
+
+
+def test_colony_points_need_cameras_that_converge(scene):
+    with pytest.raises(CoralmeterError, match="no cameras"):
+        colony_points(scene.points, [])
+    with pytest.raises(CoralmeterError, match="parallel"):
+        colony_points(scene.points, scene.cameras[:1])
+
+
+def test_grabcut_mask_grows_the_colony_from_projected_points(scene, seabed):
+    colony = _is_colony(scene, scene.points)
+    for photo, truth, camera in zip(seabed, scene.truths, scene.cameras):
+        foreground = masks._visible(camera, scene.points[colony])
+        background = masks._visible(camera, scene.points[~colony])
+        mask = grabcut_mask(photo, foreground, background)
+        assert mask.shape == truth.shape
+        assert iou(mask, truth) >= 0.85
+
+
+def test_grabcut_mask_defaults_to_the_border_as_background(scene, seabed):
+    foreground = masks._visible(scene.cameras[0], scene.points[_is_colony(scene, scene.points)])
+    assert iou(grabcut_mask(seabed[0], foreground), scene.truths[0]) >= 0.85
+
+
+def test_grabcut_mask_without_seeds_is_empty(seabed):
+    assert not grabcut_mask(seabed[0], np.array([[-5.0, 3.0], [1e6, 1e6]])).any()
+
+
+def test_auto_masks_picks_the_method_per_photo_and_reports(scene, seabed):
+    plain = composite(scene, "grey", np.random.default_rng(8))
+    photos = [plain[0], seabed[1], plain[2], seabed[3]]
+    found, report = auto_masks(photos, scene.cameras[:4], scene.points)
+    assert report["method"] == ["backdrop", "grabcut", "backdrop", "grabcut"]
+    assert [round(area, 6) for area in report["area_fraction"]] == [round(float(m.mean()), 6) for m in found]
+    assert report["colony_points"] > 0 and report["suspicious"] == [] and report["backdrop_rejected"] == []
+    assert min(iou(mask, truth) for mask, truth in zip(found, scene.truths)) >= 0.85
+
+
+def test_auto_masks_flag_suspicious_masks(scene):
+    plain = composite(scene, "black", np.random.default_rng(9))
+    photos = [*plain[:4], np.zeros_like(plain[0])]
+    _, report = auto_masks(photos)
+    assert report["method"] == ["backdrop"] * 5 and "colony_points" not in report
+    assert [(entry["photo"], entry["reason"]) for entry in report["suspicious"]] == [(4, "empty")]
+
+
+def test_auto_masks_reject_a_backdrop_mask_the_points_contradict(scene):
+    """A second object on the backdrop, away from the colony, is no colony: GrabCut cuts it away."""
+    photos = composite(scene, "black", np.random.default_rng(10))
+    photo, truth = photos[0], scene.truths[0]
+    columns = np.nonzero(truth.any(axis=0))[0]
+    left = columns[0] > truth.shape[1] - columns[-1]
+    box = (slice(40, 200), slice(5, columns[0] - 10) if left else slice(columns[-1] + 10, truth.shape[1] - 5))
+    photo[box] = (170, 150, 120)
+    assert iou(backdrop_mask(photo)[0], truth) < 0.7
+    found, report = auto_masks(photos, scene.cameras, scene.points)
+    assert report["method"] == ["grabcut"] + ["backdrop"] * (len(photos) - 1)
+    assert [entry["photo"] for entry in report["backdrop_rejected"]] == [0]
+    assert iou(found[0], truth) >= 0.85
+
+
+def test_auto_masks_need_points_for_a_natural_background(scene, seabed):
+    with pytest.raises(CoralmeterError, match="photo 0 has no plain backdrop") as info:
+        auto_masks(seabed[:2], scene.cameras[:2])
+    assert "\n" not in str(info.value)
+    with pytest.raises(CoralmeterError, match="one camera per photo"):
+        auto_masks(seabed[:2], scene.cameras[:1], scene.points)
+
+
+def test_auto_masks_need_points_on_the_colony(scene, seabed):
+    ground = scene.points[scene.points[:, 2] < scene.ground_z + 0.015]
+    with pytest.raises(CoralmeterError, match="lies on the colony"):
+        auto_masks(seabed, scene.cameras, ground)
+
+
+def test_masks_without_opencv_name_the_extra(monkeypatch):
+    monkeypatch.setitem(sys.modules, "cv2", None)
+    with pytest.raises(MissingExtraError, match="opencv-python-headless.*photos"):
+        backdrop_mask(np.zeros((8, 8, 3), dtype=np.uint8))
