@@ -25,6 +25,7 @@ from coralmeter.extract import EXTRACTOR_OPTIONS, EXTRACTORS
 from coralmeter.generate import GenerateConfig
 from coralmeter.io.dataset import SPLITS
 from coralmeter.parallel import LAUNCHERS
+from coralmeter.reconstruct.pipeline import ReconstructOptions
 from coralmeter.render import RenderConfig
 from coralmeter.train.config import PRESETS, TrainConfig, preset
 from coralmeter.units import parse_length_cm
@@ -212,26 +213,80 @@ def _default_cache_dir() -> Path:
     return Path(base) / "coralmeter" / "descriptors"
 
 
-def predict(scene: Positional[Path], checkpoint: Optional[Path] = None, extractor: Optional[ExtractorName] = None,
-            max_dimension: Optional[str] = None, json_output: Annotated[bool, tyro.conf.arg(name="json")] = False,
-            force: bool = False, cache: bool = True) -> None:
-    """Predict the volume and surface area of one colony from its scene folder.
+def reconstruct(photos: Positional[Path], out: Path,
+                options: Annotated[ReconstructOptions, Flat] = ReconstructOptions()) -> None:
+    """Turn a folder of photos of one colony into a scene folder (cameras, masks, depth, scale).
 
     Args:
-        scene: a scene folder (transforms.json, images, masks, depth).
-        checkpoint: a .ckpt or .pt (default: the shipped model).
+        photos: a folder of JPEG/PNG photos of one colony, taken around it (EXIF kept).
+        out: the scene folder to write (not inside the photo folder).
+        options: how.
+    """
+    from coralmeter.reconstruct.pipeline import reconstruct as run_reconstruct
+
+    report = run_reconstruct(photos, out, options, progress=True)
+    cameras = report["cameras"]
+    scale = report.get("scale", {})
+    print(f"{report['used']} of {report['photos']} photos registered ({cameras['mapper']}"
+          + (f", {cameras['reprojection_px']:.2f} px" if "reprojection_px" in cameras else "") + "); "
+          f"masks: {', '.join(sorted(set(report['masks']['method'])))}; "
+          + (f"scale: 1 unit = {scale['unit_cm']:.4g} cm ({scale['source']}); " if scale else "scale: unknown; ")
+          + f"{report['seconds']['total']:.0f} s → {out}")
+    if cameras.get("missing_photos"):
+        print(f"not registered: {', '.join(cameras['missing_photos'])}")
+
+
+def reconstruct_dataset(source: Path, out: Path, options: Annotated[ReconstructOptions, Flat] = ReconstructOptions(),
+                        sfm_share: float = 0.2, split: Literal[SPLITS + ("all",)] = "all", limit: int = 0,
+                        seed: int = 0, workers: int = 1) -> None:
+    """Photo-path dataset: every rendered coral's photos (RGB renders) reconstructed as a user's would be.
+
+    Args:
+        source: a dataset rendered with RGB images (render without --no-rgb; --texture and --background make them photo-like).
+        out: the photo dataset to write (same ids and ground truth; resumed when it exists).
+        options: how the photos are reconstructed.
+        sfm_share: fraction of corals whose cameras come from structure from motion (the rest keep the render's).
+        split: which corals of the source.
+        limit: at most this many corals (0 = all).
+        seed: draws which corals run structure from motion.
+        workers: local worker processes.
+    """
+    from coralmeter.reconstruct.dataset import reconstruct_dataset as run
+
+    counts = run(source, out, options, sfm_share=sfm_share, split=split, limit=limit, seed=seed, workers=workers)
+    print(f"reconstructed {counts['written']} corals into {out} ({counts['skipped']} already there, "
+          f"{counts['refused']} refused now, {counts['refused_before']} before; see refused.json)")
+
+
+def predict(scene: Positional[Path], checkpoint: Optional[Path] = None, extractor: Optional[ExtractorName] = None,
+            max_dimension: Optional[str] = None, json_output: Annotated[bool, tyro.conf.arg(name="json")] = False,
+            force: bool = False, cache: bool = True, scene_out: Optional[Path] = None,
+            photos: Annotated[ReconstructOptions, tyro.conf.arg(name="photos")] = ReconstructOptions()) -> None:
+    """Predict the volume and surface area of one colony from its scene folder or a folder of its photos.
+
+    Args:
+        scene: a scene folder (transforms.json, images, masks, depth), or a folder of photos, which is
+            reconstructed first.
+        checkpoint: a .ckpt or .pt (default: the shipped model for the scene's capture kind).
         extractor: point extractor (default: the one the model was trained on, with its options).
         max_dimension: the colony's real largest extent, e.g. 12.5cm, for answers in cm³ / cm².
         json_output: print one JSON object instead of a table.
         force: measure clouds made otherwise than the model's training clouds (with a warning).
         cache: keep the scene's descriptors in $XDG_CACHE_HOME/coralmeter (or ~/.cache/coralmeter) for the next run.
+        scene_out: for photos: where the reconstructed scene goes (default: a new folder <photos>_scene beside them).
+        photos: for photos: how they are reconstructed (as 'coralmeter reconstruct').
     """
     if max_dimension is not None:
         parse_length_cm(max_dimension)  # refuse a bad length before the model loads
-    from coralmeter.predict import format_table, predict_scene
+    from coralmeter.predict import format_table, predict_photos, predict_scene
+    from coralmeter.reconstruct.pipeline import is_photo_folder
 
-    result, _ = predict_scene(scene, checkpoint=checkpoint, extractor=extractor, max_dimension=max_dimension,
-                              force=force, cache_dir=_default_cache_dir() if cache else None)
+    arguments = dict(checkpoint=checkpoint, extractor=extractor, max_dimension=max_dimension, force=force,
+                     cache_dir=_default_cache_dir() if cache else None)
+    if is_photo_folder(scene):
+        result, _ = predict_photos(scene, scene_out=scene_out, options=photos, progress=not json_output, **arguments)
+    else:
+        result, _ = predict_scene(scene, **arguments)
     print(json.dumps(result.to_dict()) if json_output else format_table(result))
 
 
@@ -278,6 +333,8 @@ def commands(args: list[str]) -> dict[str, Callable[..., None]]:
         "train": _train_command(PRESETS.check(chosen_preset)),
         "evaluate": evaluate,
         "filter": filter_corals,
+        "reconstruct": reconstruct,
+        "reconstruct-dataset": reconstruct_dataset,
         "predict": predict,
         "demo": demo,
     }

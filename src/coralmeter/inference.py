@@ -36,11 +36,18 @@ CHECKPOINT_KEY = "coralmeter"
 """Key of the record inside a Lightning checkpoint."""
 _LEGACY_WEIGHTS_FORMAT = "coralmeter-weights/1"
 DEFAULT_WEIGHTS = "default.pt"
+SHIPPED_WEIGHTS = {"rendered": DEFAULT_WEIGHTS, "photos": "photos.pt"}
+"""The shipped model for each capture kind: rendered depth, or scenes reconstructed from photos."""
 
 
-def default_checkpoint() -> Path:
-    """The small model shipped inside the package."""
-    return Path(str(resources.files("coralmeter") / "weights" / DEFAULT_WEIGHTS))
+def default_checkpoint(capture: str = "rendered") -> Path:
+    """The small model shipped inside the package for scenes of this capture kind.
+
+    A photo scene falls back to the rendered-depth model when no photo model is installed.
+    """
+    folder = resources.files("coralmeter") / "weights"
+    path = Path(str(folder / SHIPPED_WEIGHTS.get(capture, DEFAULT_WEIGHTS)))
+    return path if path.is_file() else Path(str(folder / DEFAULT_WEIGHTS))
 
 
 @dataclass
@@ -121,7 +128,7 @@ def load_model(path: str | Path | None = None) -> LoadedModel:
     """
     path = Path(path) if path is not None else default_checkpoint()
     if not path.is_file():
-        hint = "reinstall coralmeter" if path == default_checkpoint() else "train one with 'coralmeter train' or omit --checkpoint"
+        hint = "reinstall coralmeter" if path.parent == default_checkpoint().parent else "train one with 'coralmeter train' or omit --checkpoint"
         raise CoralmeterError(f"checkpoint {path} does not exist: {hint}")
     record, state = _read(path)
     try:

@@ -8,7 +8,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from coralmeter.errors import CoralmeterError
-from coralmeter.inference import LoadedModel, load_model, predict_cloud
+from coralmeter.inference import LoadedModel, default_checkpoint, load_model, predict_cloud
 from coralmeter.models.descriptors import DescriptorCache
 from coralmeter.trust import capture_warnings, result_warnings, warning
 from coralmeter.units import parse_length_cm
@@ -27,6 +27,10 @@ class ScenePrediction:
     checkpoint: str
     warnings: list[dict[str, str]] = field(default_factory=list)
     """``{"code", "message"}`` for each reason to doubt the numbers; empty when there is none."""
+    steps: list[str] = field(default_factory=lambda: ["extract", "predict"])
+    """What ran: "reconstruct" (photos → scene) first when predict was given photos."""
+    photos: dict | None = None
+    """For photos: ``{"found", "used", "scene"}`` (photos in the folder, photos registered, the scene written)."""
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -68,7 +72,10 @@ def predict_scene(scene: str | Path, checkpoint: str | Path | None = None, extra
     if extractor is not None:
         EXTRACTORS.check(extractor)
     scene_info = load_scene(scene)
-    model = model or load_model(checkpoint)
+    if model is None:
+        from coralmeter.recipe import capture_kind
+
+        model = load_model(checkpoint if checkpoint is not None else default_checkpoint(capture_kind(scene_info)))
     recipe = model.recipe
     extractor = extractor or recipe.extractor
     if extractor != recipe.extractor and not force:
@@ -103,6 +110,28 @@ def predict_scene(scene: str | Path, checkpoint: str | Path | None = None, extra
     return result, {"extract_s": extracted - started, "predict_s": predicted - extracted, "length_cm": length_cm}
 
 
+def predict_photos(photos: str | Path, scene_out: str | Path | None = None, options=None, progress: bool = False,
+                   **predict_options) -> tuple[ScenePrediction, dict]:
+    """Reconstruct a folder of photos into a scene (beside the photos by default), then `predict_scene` it.
+
+    Args:
+        photos: the photo folder.
+        scene_out: the scene folder to write (default: ``<photos>_scene`` beside the photos).
+        options: `coralmeter.reconstruct.pipeline.ReconstructOptions`.
+        predict_options: passed to `predict_scene`.
+    """
+    from coralmeter.reconstruct.pipeline import default_scene_dir, reconstruct
+
+    started = time.perf_counter()
+    scene_out = Path(scene_out) if scene_out is not None else default_scene_dir(photos)
+    report = reconstruct(photos, scene_out, options, progress=progress)
+    reconstructed = time.perf_counter() - started
+    result, timings = predict_scene(scene_out, **predict_options)
+    result.steps = ["reconstruct", *result.steps]
+    result.photos = {"found": report["photos"], "used": report["used"], "scene": str(scene_out)}
+    return result, {**timings, "reconstruct_s": reconstructed, "reconstruct": report}
+
+
 def format_table(prediction: ScenePrediction) -> str:
     """A human-readable summary."""
     volume_unit, area_unit = ("cm³", "cm²") if prediction.units == "cm" else ("(bbox max side = 1)", "(bbox max side = 1)")
@@ -111,5 +140,8 @@ def format_table(prediction: ScenePrediction) -> str:
         f"surface area  {prediction.surface_area:12.5g} ± {prediction.surface_area_std:.3g} {area_unit}",
         f"({prediction.n_points} points from the {prediction.extractor} extractor; ± is one σ; model {prediction.checkpoint})",
     ]
+    if prediction.photos:
+        lines.append(f"(reconstructed from {prediction.photos['used']} of {prediction.photos['found']} photos into "
+                     f"{prediction.photos['scene']})")
     lines += [f"warning ({w['code']}): {w['message']}" for w in prediction.warnings]
     return "\n".join(lines)

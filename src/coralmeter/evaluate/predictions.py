@@ -26,12 +26,21 @@ PREDICTION_COLUMNS = (["id", "morphology"] + [f"{t}{suffix}" for t in TARGETS fo
 """Columns of ``predictions.csv``."""
 
 
-def prediction_row(record: CoralRecord, prediction: Prediction, warnings: list[dict[str, str]] = ()) -> dict[str, Any]:
-    """One coral's ground truth beside its prediction, with the relative errors and the warning codes."""
+def prediction_row(record: CoralRecord, prediction: Prediction, warnings: list[dict[str, str]] = (),
+                   truth_scale: float = 1.0) -> dict[str, Any]:
+    """One coral's ground truth beside its prediction, with the relative errors and the warning codes.
+
+    Args:
+        truth_scale: length of the record's unit in the prediction's units (e.g. cm per
+            normalised unit when the prediction is in cm); the truth is scaled by its cube
+            (volume) and square (area).
+    """
     row: dict[str, Any] = {"id": record.id, "morphology": record.morphology,
                            "warnings": " ".join(w["code"] for w in warnings)}
+    powers = {"volume": 3, "surface_area": 2}
     for target in TARGETS:
-        truth, predicted = getattr(record, target), getattr(prediction, target)
+        truth = getattr(record, target) * truth_scale ** powers[target]
+        predicted = getattr(prediction, target)
         row.update({target: truth, f"{target}_pred": predicted, f"{target}_std": getattr(prediction, f"{target}_std"),
                     f"{target}_rel_error": abs(predicted - truth) / truth})
     return row

@@ -121,6 +121,8 @@ def _pycolmap():
         import pycolmap
     except ImportError as error:
         raise MissingExtraError("pycolmap", "photos", "cameras from photos") from error
+    # COLMAP logs every step at INFO through glog; keep it for --debug only.
+    pycolmap.logging.minloglevel = 0 if logger.isEnabledFor(logging.DEBUG) else 2
     return pycolmap
 
 
@@ -496,6 +498,26 @@ def _pinhole_copy(pycolmap, reconstruction):
     return copy
 
 
+def similarity_between(source: list[Camera], target: list[Camera]) -> tuple[float, np.ndarray, np.ndarray, float]:
+    """The similarity ``x -> s R x + t`` taking the source cameras' centres best onto the target's (Umeyama).
+
+    Returns:
+        s, R (3, 3), t (3,), and -1.0 when the best fit needed a reflection (R is then the best
+        proper rotation), else 1.0.
+    """
+    source_centres = np.array([camera.position for camera in source])
+    target_centres = np.array([camera.position for camera in target])
+    mu_s, mu_t = source_centres.mean(axis=0), target_centres.mean(axis=0)
+    covariance = (target_centres - mu_t).T @ (source_centres - mu_s) / len(source)
+    u, singular, vt = np.linalg.svd(covariance)
+    sign = float(np.sign(np.linalg.det(u @ vt)) or 1.0)
+    correction = np.diag([1.0, 1.0, sign])
+    rotation = u @ correction @ vt
+    variance = ((source_centres - mu_s) ** 2).sum() / len(source)
+    scale = float(np.trace(np.diag(singular) @ correction) / variance) if variance > 0 else 1.0
+    return scale, rotation, mu_t - scale * rotation @ mu_s, sign
+
+
 def pose_errors(estimated: list[Camera | None], truth: list[Camera]) -> dict[str, Any]:
     """Rotation and camera-centre errors of registered cameras after the best similarity alignment.
 
@@ -510,17 +532,10 @@ def pose_errors(estimated: list[Camera | None], truth: list[Camera]) -> dict[str
     pairs = [(e, t) for e, t in zip(estimated, truth) if e is not None]
     if len(pairs) < 3:
         return {"registered": len(pairs)}
+    scale, rotation, shift, sign = similarity_between([e for e, _ in pairs], [t for _, t in pairs])
     source = np.array([e.position for e, _ in pairs])
     target = np.array([t.position for _, t in pairs])
-    mu_s, mu_t = source.mean(axis=0), target.mean(axis=0)
-    covariance = (target - mu_t).T @ (source - mu_s) / len(pairs)
-    u, singular, vt = np.linalg.svd(covariance)
-    sign = np.sign(np.linalg.det(u @ vt)) or 1.0
-    correction = np.diag([1.0, 1.0, sign])
-    rotation = u @ correction @ vt
-    variance = ((source - mu_s) ** 2).sum() / len(pairs)
-    scale = float(np.trace(np.diag(singular) @ correction) / variance) if variance > 0 else 1.0
-    aligned = (scale * (source - mu_s) @ rotation.T) + mu_t
+    aligned = scale * source @ rotation.T + shift
     centre = convergence_point([t for _, t in pairs])
     distance = float(np.median(np.linalg.norm(target - centre, axis=1)))
     centre_errors = np.linalg.norm(aligned - target, axis=1) / distance

@@ -1,0 +1,477 @@
+"""``coralmeter reconstruct``: a folder of photos becomes a scene folder.
+
+Steps: read the photos (EXIF focal lengths), masks (given, plain backdrop, or GrabCut seeded
+from the colony's SfM points), cameras (COLMAP, an existing COLMAP model or transforms.json),
+depth maps (plane-sweep stereo), scale (ArUco marker or a known largest dimension). The scene
+folder is written atomically; its ``transforms.json`` records every step under
+``"coralmeter_reconstruct"``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import tempfile
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from PIL import Image
+
+from coralmeter.errors import CoralmeterError
+from coralmeter.io.atomic import atomic_dir
+from coralmeter.io.scene import Camera, load_scene, save_npy, save_png, write_transforms
+from coralmeter.reconstruct.sfm import (
+    Intrinsics, SfmOptions, SfmResult, align_to_scene, read_colmap_model, run_sfm,
+)
+
+logger = logging.getLogger(__name__)
+
+RECONSTRUCT_KEY = "coralmeter_reconstruct"
+"""Top-level transforms.json key recording how a scene was reconstructed from photos."""
+
+STEREO_PRESETS: tuple[str, ...] = ("default", "fast")
+
+
+@dataclass
+class ReconstructOptions:
+    """How photos become a scene."""
+
+    focal_px: float | None = None
+    """Focal length of every photo in pixels (at the photos' full size); overrides EXIF."""
+    intrinsics: Path | None = None
+    """JSON file of intrinsics: fl_x, fl_y, cx, cy (and k1, k2, p1, p2) for all photos, or per photo under "photos"."""
+    masks: Path | None = None
+    """Folder of colony masks (PNG, white = colony), one per photo with the photo's name stem; else masks are made."""
+    colmap_model: Path | None = None
+    """An existing COLMAP model folder (cameras, images, points3D) of these photos, used instead of running SfM."""
+    cameras: Path | None = None
+    """An existing transforms.json (nerfstudio, Metashape export) of these photos, used instead of running SfM."""
+    target: str | None = None
+    """Scale target seen in the photos, e.g. aruco:4x4:5cm (dictionary and marker side)."""
+    max_dimension: str | None = None
+    """The colony's real largest extent (e.g. 12.5cm), recorded as the scene's scale."""
+    stereo: str = "default"
+    """Multi-view stereo preset: default (accurate) or fast (lower resolution, fewer neighbours)."""
+    max_image_size: int = 1024
+    """Photos larger than this (long side, pixels) are scaled down first."""
+    sfm: SfmOptions = field(default_factory=SfmOptions)
+    """Structure-from-motion settings."""
+
+    def validate(self) -> "ReconstructOptions":
+        """Check the values and return self.
+
+        Raises:
+            CoralmeterError: naming the first bad value.
+        """
+        if self.focal_px is not None and not (np.isfinite(self.focal_px) and self.focal_px > 0):
+            raise CoralmeterError(f"--focal-px must be a positive number of pixels, got {self.focal_px}")
+        if self.stereo not in STEREO_PRESETS:
+            raise CoralmeterError(f"--stereo {self.stereo!r} is unknown: choose one of {', '.join(STEREO_PRESETS)}")
+        if self.max_image_size < 64:
+            raise CoralmeterError(f"--max-image-size must be at least 64 pixels, got {self.max_image_size}")
+        if self.colmap_model is not None and self.cameras is not None:
+            raise CoralmeterError("give --colmap-model or --cameras, not both")
+        for name in ("intrinsics", "cameras"):
+            path = getattr(self, name)
+            if path is not None and not Path(path).is_file():
+                raise CoralmeterError(f"--{name} {path} does not exist: give the JSON file")
+        for name in ("masks", "colmap_model"):
+            path = getattr(self, name)
+            if path is not None and not Path(path).is_dir():
+                raise CoralmeterError(f"--{name.replace('_', '-')} {path} is not a folder")
+        if self.target is not None:
+            from coralmeter.reconstruct.scale import parse_target
+
+            parse_target(self.target)
+        if self.max_dimension is not None:
+            from coralmeter.units import parse_length_cm
+
+            parse_length_cm(self.max_dimension)
+        self.sfm.validate()
+        return self
+
+
+def is_photo_folder(folder: str | Path) -> bool:
+    """True for a folder of photos that is not a scene folder (no transforms.json)."""
+    from coralmeter.reconstruct.photos import PHOTO_SUFFIXES
+
+    folder = Path(folder)
+    return (folder.is_dir() and not (folder / "transforms.json").exists()
+            and any(path.suffix.lower() in PHOTO_SUFFIXES for path in folder.iterdir()))
+
+
+def default_scene_dir(photos: str | Path) -> Path:
+    """Where ``predict PHOTOS`` puts the scene: a new folder beside the photos, never inside them."""
+    photos = Path(photos).resolve()
+    return photos.with_name(f"{photos.name}_scene")
+
+
+@dataclass
+class Registration:
+    """Photos with their cameras: what every later step of the photo path starts from.
+
+    Attributes:
+        names: the photos' file names.
+        images: (H, W, 3) uint8 photos, scaled to at most ``max_image_size``.
+        masks: given or backdrop masks per photo, or None (a natural background: made after SfM).
+        mask_report: how the masks were made.
+        result: cameras per photo (None = not registered) and sparse points, in COLMAP's world.
+        seconds: per step.
+    """
+
+    names: list[str]
+    images: list[np.ndarray]
+    masks: list[np.ndarray] | None
+    mask_report: dict[str, Any]
+    result: SfmResult
+    seconds: dict[str, float]
+
+
+def register_photos(photos: str | Path, options: ReconstructOptions | None = None) -> Registration:
+    """Read a photo folder, make the masks a plain backdrop allows, and find the cameras.
+
+    Raises:
+        CoralmeterError: for a bad folder or options, or photos that do not register.
+    """
+    from coralmeter.reconstruct.photos import read_photos
+
+    options = (options or ReconstructOptions()).validate()
+    photos_dir = Path(photos)
+    started = time.perf_counter()
+    listed = read_photos(photos_dir)
+    names = [photo.path.name for photo in listed]
+    images, intrinsics = _load_photos(listed, options)
+    seconds = {"read": time.perf_counter() - started}
+    mark = time.perf_counter()
+    masks, mask_report = _given_or_backdrop_masks(photos_dir, listed, images, options)
+    seconds["masks"] = time.perf_counter() - mark
+    mark = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="coralmeter-sfm-") as scratch:
+        result = _cameras(Path(scratch), names, images, intrinsics, masks, options)
+    seconds["cameras"] = time.perf_counter() - mark
+    return Registration(names, images, masks, mask_report, result, seconds)
+
+
+def reconstruct(photos: str | Path, out: str | Path, options: ReconstructOptions | None = None,
+                progress: bool = False) -> dict[str, Any]:
+    """Turn a folder of photos into a scene folder at ``out`` (written atomically).
+
+    Writes ``images/NNN.png`` (the registered photos, scaled and undistorted to the pinhole
+    cameras), ``masks/NNN.png``, ``depth/NNN.npy`` (z-depth, 0 = none),
+    ``depth/NNN_confidence.npy`` (per-pixel stereo confidence in [0, 1]) and
+    ``transforms.json`` with the cameras, ``scale.unit_cm`` when a scale is known, and the
+    report under ``"coralmeter_reconstruct"``. Only photos that registered become frames.
+
+    Returns:
+        The report: steps run, photos found and used, registration, masks, stereo, scale, seconds.
+
+    Raises:
+        CoralmeterError: for a bad folder or options, photos that do not register, or masks
+            that find no colony.
+    """
+    options = (options or ReconstructOptions()).validate()
+    photos_dir = Path(photos)
+    out = Path(out)
+    if out.resolve() == photos_dir.resolve() or photos_dir.resolve() in out.resolve().parents:
+        raise CoralmeterError(f"the scene folder {out} lies inside the photo folder {photos_dir}: write it elsewhere")
+    started = time.perf_counter()
+    registration = register_photos(photos_dir, options)
+    names, images, masks, mask_report, result = (registration.names, registration.images, registration.masks,
+                                                 registration.mask_report, registration.result)
+    seconds = dict(registration.seconds)
+    report: dict[str, Any] = {"photos": len(names), "steps": ["read", "cameras"], "cameras": result.report}
+    keep = [i for i, camera in enumerate(result.cameras) if camera is not None]
+    cameras, points, similarity = align_to_scene([result.cameras[i] for i in keep], result.points)
+    images = [_undistort(images[i], result.cameras[i], result.distortion[i]) for i in keep]
+
+    mark = time.perf_counter()
+    if masks is None or (mask_report["method"][0] == "backdrop" and len(points)):
+        # Made (again) with the colony's SfM points: they catch a smooth natural background taken for a backdrop.
+        from coralmeter.reconstruct.masks import auto_masks
+
+        masks, mask_report = auto_masks(images, cameras, points)
+    else:
+        masks = [_undistort(masks[i], result.cameras[i], result.distortion[i], nearest=True) for i in keep]
+    seconds["masks"] += time.perf_counter() - mark
+    _check_masks(masks, [names[i] for i in keep])
+    report["steps"].append("masks")
+    report["masks"] = mask_report
+
+    mark = time.perf_counter()
+    depths = _stereo(cameras, images, masks, points, options, progress)
+    seconds["stereo"] = time.perf_counter() - mark
+    report["steps"].append("stereo")
+    report["stereo"] = {"preset": options.stereo,
+                        "coverage": [float((d > 0).sum() / max(1, m.sum())) for (d, _), m in zip(depths, masks)]}
+
+    mark = time.perf_counter()
+    unit_cm, scale_report = _scale(options, images, cameras, depths, masks)
+    given_unit_cm = result.report.get("unit_cm")
+    if unit_cm is None and given_unit_cm:
+        # A metric camera file: its unit, through the alignment's change of scale.
+        unit_cm = given_unit_cm / float(np.linalg.norm(similarity[:3, 0]))
+        scale_report = {"source": "cameras", "unit_cm": unit_cm}
+    seconds["scale"] = time.perf_counter() - mark
+    if scale_report:
+        report["steps"].append("scale")
+        report["scale"] = scale_report
+    report["used"] = len(keep)
+    report["used_photos"] = [names[i] for i in keep]
+    report["options"] = _jsonable(asdict(options))
+
+    with atomic_dir(out) as folder:
+        frames = []
+        for index, (image, mask, (depth, confidence)) in enumerate(zip(images, masks, depths)):
+            name = f"{index:03d}"
+            save_png(folder / "images" / f"{name}.png", image)
+            save_png(folder / "masks" / f"{name}.png", mask.astype(np.uint8) * np.uint8(255))
+            save_npy(folder / "depth" / f"{name}.npy", depth.astype(np.float32))
+            save_npy(folder / "depth" / f"{name}_confidence.npy", confidence.astype(np.float32))
+            frames.append({"file_path": f"images/{name}.png", "mask_path": f"masks/{name}.png",
+                           "depth_file_path": f"depth/{name}.npy",
+                           "depth_confidence_path": f"depth/{name}_confidence.npy",
+                           "original_file": names[keep[index]]})
+        seconds["total"] = time.perf_counter() - started
+        report["seconds"] = seconds
+        write_transforms(folder, frames, cameras, unit_cm=unit_cm, extra={RECONSTRUCT_KEY: _jsonable(report)})
+    logger.info("reconstructed %d of %d photos into %s in %.1f s", len(keep), len(names), out, seconds["total"])
+    return report
+
+
+def _jsonable(value: Any) -> Any:
+    return json.loads(json.dumps(value, default=lambda item: str(item) if isinstance(item, Path) else float(item)))
+
+
+def _load_photos(listed: list, options: ReconstructOptions) -> tuple[list[np.ndarray], list[Intrinsics | None]]:
+    """Photos as RGB arrays no larger than ``max_image_size``, and their intrinsics at that size."""
+    given = _read_intrinsics(options.intrinsics) if options.intrinsics else None
+    images, intrinsics = [], []
+    for photo in listed:
+        image = photo.load()
+        height, width = image.shape[:2]
+        known = None
+        if given is not None:
+            entry = given.get(photo.path.name, given.get(photo.path.stem, given.get("*")))
+            if entry is None:
+                raise CoralmeterError(f"{options.intrinsics} has no intrinsics for {photo.path.name}: "
+                                      "give them for every photo, or globally")
+            known = Intrinsics(width, height, entry["fl_x"], entry["fl_y"], entry["cx"], entry["cy"],
+                               tuple(float(entry.get(k, 0.0)) for k in ("k1", "k2", "p1", "p2")))
+        elif options.focal_px is not None:
+            known = Intrinsics.from_focal(width, height, options.focal_px)
+        elif photo.focal_px is not None:
+            known = Intrinsics.from_focal(width, height, photo.focal_px)
+        factor = min(1.0, options.max_image_size / max(width, height))
+        if factor < 1.0:
+            size = (max(1, round(width * factor)), max(1, round(height * factor)))
+            image = np.asarray(Image.fromarray(image).resize(size, Image.Resampling.LANCZOS))
+            if known is not None:
+                sx, sy = size[0] / width, size[1] / height
+                known = Intrinsics(size[0], size[1], known.fl_x * sx, known.fl_y * sy, known.cx * sx, known.cy * sy,
+                                   known.distortion)
+        images.append(image)
+        intrinsics.append(known)
+    return images, intrinsics
+
+
+def _read_intrinsics(path: Path) -> dict[str, dict[str, float]]:
+    """``{"fl_x", "fl_y", "cx", "cy"}`` for every photo ("*") or per photo under ``"photos"``."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise CoralmeterError(f"--intrinsics {path} is not readable JSON ({error}): see README, 'Photos'") from error
+    entries = dict(data.get("photos", {})) if isinstance(data, dict) else {}
+    if isinstance(data, dict) and "fl_x" in data:
+        entries["*"] = data
+    if not entries:
+        raise CoralmeterError(f"--intrinsics {path} holds neither fl_x, fl_y, cx, cy nor per-photo entries under 'photos'")
+    for name, entry in entries.items():
+        try:
+            values = [float(entry[key]) for key in ("fl_x", "fl_y", "cx", "cy")]
+        except (KeyError, TypeError, ValueError) as error:
+            raise CoralmeterError(f"--intrinsics {path}: {name!r} lacks a number for {error}: give fl_x, fl_y, cx, cy") from error
+        if not all(np.isfinite(values)) or values[0] <= 0 or values[1] <= 0:
+            raise CoralmeterError(f"--intrinsics {path}: {name!r} has a focal length that is not a positive number")
+    return entries
+
+
+def _given_or_backdrop_masks(photos_dir: Path, listed: list, images: list[np.ndarray],
+                             options: ReconstructOptions) -> tuple[list[np.ndarray] | None, dict[str, Any]]:
+    """User masks, or backdrop masks when every photo has a plain backdrop; None for natural backgrounds."""
+    if options.masks is not None:
+        masks = []
+        for photo, image in zip(listed, images):
+            candidates = [options.masks / f"{photo.path.stem}.png", options.masks / f"{photo.path.name}.png",
+                          options.masks / photo.path.name]
+            path = next((c for c in candidates if c.is_file()), None)
+            if path is None:
+                raise CoralmeterError(f"--masks {options.masks} has no mask for {photo.path.name} "
+                                      f"(looked for {photo.path.stem}.png): give one mask per photo")
+            mask = Image.open(path).convert("L")
+            if mask.size != (image.shape[1], image.shape[0]):
+                mask = mask.resize((image.shape[1], image.shape[0]), Image.Resampling.NEAREST)
+            masks.append(np.asarray(mask) >= 128)
+        return masks, {"method": ["given"] * len(masks), "area_fraction": [float(m.mean()) for m in masks]}
+    from coralmeter.reconstruct.masks import backdrop_mask
+
+    found = [backdrop_mask(image) for image in images]
+    if all(item is not None for item in found):
+        masks = [item[0] for item in found]
+        return masks, {"method": ["backdrop"] * len(masks), "area_fraction": [float(m.mean()) for m in masks]}
+    return None, {}
+
+
+def _cameras(scratch: Path, names: list[str], images: list[np.ndarray], intrinsics: list[Intrinsics | None],
+             masks: list[np.ndarray] | None, options: ReconstructOptions) -> SfmResult:
+    if options.colmap_model is not None:
+        return read_colmap_model(options.colmap_model, names)
+    if options.cameras is not None:
+        given = _transforms_cameras(options.cameras, names, images)
+        if masks is None:
+            # A natural background: GrabCut needs the colony's sparse points, which SfM finds.
+            _with_sparse_points(given, _run_sfm(scratch, names, images, intrinsics, masks, options))
+        return given
+    return _run_sfm(scratch, names, images, intrinsics, masks, options)
+
+
+def _with_sparse_points(given: SfmResult, found: SfmResult) -> None:
+    """Put SfM's sparse points into the given cameras' world (a similarity fitted on the camera centres)."""
+    from coralmeter.reconstruct.sfm import similarity_between
+
+    both = [i for i, (a, b) in enumerate(zip(found.cameras, given.cameras)) if a is not None and b is not None]
+    if len(both) < 3:
+        raise CoralmeterError("too few photos registered to find the colony's sparse points for its masks: "
+                              "give masks with --masks")
+    scale, rotation, shift, _ = similarity_between([found.cameras[i] for i in both], [given.cameras[i] for i in both])
+    given.points = scale * found.points @ rotation.T + shift
+    given.report["sparse_points"] = {"points": len(found.points), "registered": len(both)}
+
+
+def _run_sfm(scratch: Path, names: list[str], images: list[np.ndarray], intrinsics: list[Intrinsics | None],
+             masks: list[np.ndarray] | None, options: ReconstructOptions) -> SfmResult:
+    image_dir = scratch / "images"
+    image_dir.mkdir()
+    for name, image in zip(names, images):
+        Image.fromarray(image).save(image_dir / name, format="PNG")
+    mask_dir = None
+    if masks is not None:
+        mask_dir = scratch / "masks"
+        mask_dir.mkdir()
+        for name, mask in zip(names, masks):
+            Image.fromarray(mask.astype(np.uint8) * np.uint8(255)).save(mask_dir / f"{name}.png")
+    return run_sfm(image_dir, names, intrinsics, scratch / "colmap", options.sfm, mask_dir=mask_dir)
+
+
+def _transforms_cameras(path: Path, names: list[str], images: list[np.ndarray]) -> SfmResult:
+    """Cameras of an existing transforms.json, matched to the photos by file name."""
+    scene = load_scene(Path(path).parent) if Path(path).name == "transforms.json" else None
+    if scene is None:
+        raise CoralmeterError(f"--cameras {path} must be a file named transforms.json")
+    by_name = {frame.image_path.name: frame.camera for frame in scene.frames if frame.image_path is not None}
+    by_stem = {Path(name).stem: camera for name, camera in by_name.items()}
+    cameras: list[Camera | None] = []
+    for name, image in zip(names, images):
+        camera = by_name.get(name) or by_stem.get(Path(name).stem)
+        if camera is not None and (camera.width, camera.height) != (image.shape[1], image.shape[0]):
+            sx, sy = image.shape[1] / camera.width, image.shape[0] / camera.height
+            camera = Camera(image.shape[1], image.shape[0], camera.fl_x * sx, camera.fl_y * sy, camera.cx * sx,
+                            camera.cy * sy, camera.camera_to_world)
+        cameras.append(camera)
+    if not any(camera is not None for camera in cameras):
+        raise CoralmeterError(f"--cameras {path} names none of the photos: its frames' file_path must end in the photos' names")
+    report = {"mapper": "transforms.json", "registered": sum(c is not None for c in cameras), "photos": len(names),
+              "missing_photos": [n for n, c in zip(names, cameras) if c is None], "unit_cm": scene.unit_cm}
+    return SfmResult(cameras=cameras, distortion=[(0.0, 0.0, 0.0, 0.0)] * len(names), points=np.zeros((0, 3)),
+                     report=report)
+
+
+def _undistort(image: np.ndarray, camera: Camera, distortion: tuple[float, ...], nearest: bool = False) -> np.ndarray:
+    """The photo through an ideal pinhole of the same intrinsics (a no-op without distortion)."""
+    if not any(distortion):
+        return image
+    import cv2
+
+    coefficients = np.asarray(distortion, dtype=np.float64)
+    K = camera.intrinsics
+    # OpenCV's pixel centres are at integer coordinates; ours at +0.5.
+    K_cv = K.copy()
+    K_cv[0, 2] -= 0.5
+    K_cv[1, 2] -= 0.5
+    map_x, map_y = cv2.initUndistortRectifyMap(K_cv, coefficients, None, K_cv, (camera.width, camera.height), cv2.CV_32FC1)
+    interpolation = cv2.INTER_NEAREST if nearest else cv2.INTER_LINEAR
+    source = image.astype(np.uint8) if image.dtype == bool else image
+    warped = cv2.remap(source, map_x, map_y, interpolation)
+    return warped.astype(bool) if image.dtype == bool else warped
+
+
+def _check_masks(masks: list[np.ndarray], names: list[str]) -> None:
+    empty = [name for name, mask in zip(names, masks) if not mask.any()]
+    if len(empty) == len(masks):
+        raise CoralmeterError("no photo's mask finds the colony: give masks with --masks (white = colony)")
+    if empty:
+        logger.warning("the masks of %d photos find no colony: %s", len(empty), ", ".join(empty))
+
+
+def _stereo(cameras: list[Camera], images: list[np.ndarray], masks: list[np.ndarray], points: np.ndarray,
+            options: ReconstructOptions, progress: bool) -> list[tuple[np.ndarray, np.ndarray]]:
+    from coralmeter.reconstruct.mvs import MVS_PRESETS, depth_range, stereo_depths
+
+    colony = points
+    if len(points):
+        from coralmeter.reconstruct.masks import colony_points
+
+        inside = colony_points(points, cameras)
+        colony = points[inside] if inside.sum() >= 20 else None
+    ranges = depth_range(cameras, masks, points=colony if colony is not None and len(colony) else None)
+    depths = stereo_depths(cameras, images, masks, MVS_PRESETS[options.stereo], ranges=ranges, progress=progress)
+    return _without_ground(depths, cameras, points)
+
+
+def _without_ground(depths: list[tuple[np.ndarray, np.ndarray]], cameras: list[Camera],
+                    points: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Depths that lie on (or under) the ground plane removed: mask edges at the colony's foot
+    take in a little ground, whose depth stereo finds as well as the coral's."""
+    if not len(points):
+        return depths
+    from coralmeter.reconstruct.masks import ground_plane
+
+    ground = ground_plane(points, cameras)
+    if ground is None:
+        return depths
+    normal, offset, margin = ground
+    cleaned = []
+    for camera, (depth, confidence) in zip(cameras, depths):
+        rows, cols = np.nonzero(depth > 0)
+        world = camera.unproject(depth)
+        on_ground = world @ normal - offset < margin
+        depth, confidence = depth.copy(), confidence.copy()
+        depth[rows[on_ground], cols[on_ground]] = 0.0
+        confidence[rows[on_ground], cols[on_ground]] = 0.0
+        cleaned.append((depth, confidence))
+    return cleaned
+
+
+def _scale(options: ReconstructOptions, images: list[np.ndarray], cameras: list[Camera],
+           depths: list[tuple[np.ndarray, np.ndarray]], masks: list[np.ndarray]) -> tuple[float | None, dict[str, Any]]:
+    """The length of one scene unit in cm, from the target or the known largest dimension."""
+    if options.target is not None:
+        from coralmeter.reconstruct.scale import marker_scale, parse_target
+
+        estimate = marker_scale(images, cameras, parse_target(options.target))
+        return estimate.unit_cm, {"source": "target", "target": options.target, **_jsonable(asdict(estimate))}
+    if options.max_dimension is not None:
+        from coralmeter.extract.base import robust_bounds
+        from coralmeter.units import parse_length_cm
+
+        points = np.concatenate([camera.unproject(np.where(mask, depth, 0.0))
+                                 for camera, (depth, _), mask in zip(cameras, depths, masks)])
+        if len(points) < 100:
+            raise CoralmeterError("stereo found too few colony points to measure its extent: give a scale --target")
+        _, extent, _ = robust_bounds(points)
+        length_cm = parse_length_cm(options.max_dimension)
+        return length_cm / extent, {"source": "max_dimension", "max_dimension_cm": length_cm, "extent_units": extent}
+    return None, {}
+
