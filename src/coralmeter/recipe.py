@@ -19,6 +19,7 @@ from typing import Any, Iterable
 from coralmeter.errors import CoralmeterError
 from coralmeter.extract.base import PointCloud
 from coralmeter.io.scene import RENDER_KEY, Scene
+from coralmeter.render.base import RenderConfig
 
 log = logging.getLogger(__name__)
 
@@ -28,12 +29,16 @@ CAPTURES = ("rendered", "photos")
 RUNTIME_OPTIONS = frozenset({"weights", "repo_id", "device", "chunk_size"})
 """Extractor options that say how an extractor runs, not what it produces: never compared."""
 
-SCENE_SPECIFIC_RENDER = frozenset({"coral_seed", "version", "seed"})
-"""Render record entries that belong to one scene or run (seeds, version), not to the capture set-up."""
+SCENE_SPECIFIC_RENDER = frozenset({"coral_seed", "version", "seed", "marker_placement", "background_drawn"})
+"""Render record entries that belong to one scene or run (seeds, version, marker place), not to the capture set-up."""
 
 APPEARANCE_RENDER = frozenset({"lights", "light_elevation_range_deg", "light_intensity", "ambient", "diffuse",
-                               "specular", "specular_power", "default_color", "anti_aliasing", "no_rgb"})
+                               "specular", "specular_power", "default_color", "anti_aliasing", "no_rgb",
+                               "texture", "background", "marker"})
 """Render settings that change only the colour images: compared only for extractors that read them."""
+
+LATER_RENDER = {name: RenderConfig.__dataclass_fields__[name].default for name in ("texture", "background", "marker")}
+"""Render settings added after scenes were first recorded, with the value every earlier render had (its default)."""
 
 IMAGE_EXTRACTORS = frozenset({"vggt"})
 """Extractors whose clouds come from the colour images."""
@@ -49,6 +54,8 @@ def render_settings(scene: Scene) -> dict[str, Any]:
     record = scene.meta.get(RENDER_KEY)
     if not record:
         return {}
+    # A scene rendered before a setting existed was rendered as its default: it compares as that.
+    record = {**LATER_RENDER, **record}
     return {**{k: v for k, v in record.items() if k not in SCENE_SPECIFIC_RENDER}, "views": len(scene.frames)}
 
 

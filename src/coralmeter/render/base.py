@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -12,6 +13,9 @@ DEPTH_BACKENDS: tuple[str, ...] = ("raycast", "vtk")
 
 FOV_MODES: tuple[str, ...] = ("view", "coral")
 """Whether the field of view is drawn once per view or once per coral."""
+
+BACKGROUNDS: tuple[str, ...] = ("black", "uniform", "reef", "mixed")
+"""What lies behind the coral in the colour images: nothing (black), one plain colour, or a textured reef floor."""
 
 
 @dataclass
@@ -64,6 +68,13 @@ class RenderConfig:
     """Write only masks and depth (ray casting only, no rasteriser): much faster."""
     depth_backend: str = "raycast"
     """Masks and depth from "raycast" (exact, fast) or "vtk" (the rasteriser's z-buffer)."""
+    texture: float = 0.0
+    """Strength of fine surface detail on the coral's colours (polyps, growth lines, speckle; 1 = natural); 0 = off."""
+    background: str = "black"
+    """Colour images' background: "black", "uniform" (one plain colour per coral), "reef" (textured ground, water)
+    or "mixed" (one of the three drawn per coral)."""
+    marker: float = 0.0
+    """Side, in scene units, of an ArUco marker (4x4_50, id 0, on white) on the ground beside the colony; 0 = none."""
     seed: int = 0
     """Global seed, combined with each coral's seed."""
 
@@ -79,6 +90,12 @@ class RenderConfig:
             raise CoralmeterError(f"image size must be at least 2x2 pixels, got {self.width}x{self.height}")
         if self.depth_backend not in DEPTH_BACKENDS:
             raise CoralmeterError(f"unknown depth backend {self.depth_backend!r}: choose one of {', '.join(DEPTH_BACKENDS)}")
+        if self.background not in BACKGROUNDS:
+            raise CoralmeterError(f"unknown background {self.background!r}: choose one of {', '.join(BACKGROUNDS)}")
+        for name in ("texture", "marker"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise CoralmeterError(f"{name} must be a number >= 0 (0 = off), got {value!r}")
         if self.fov_per not in FOV_MODES:
             raise CoralmeterError(f"unknown fov_per {self.fov_per!r}: choose one of {', '.join(FOV_MODES)}")
         low, high = self.fov_range_deg

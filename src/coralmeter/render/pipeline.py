@@ -18,6 +18,7 @@ from coralmeter.io.atomic import atomic_dir
 from coralmeter.io.dataset import Dataset
 from coralmeter.io.scene import RENDER_KEY, Camera, save_npy, save_png, write_transforms
 from coralmeter.parallel import run_tasks
+from coralmeter.render.appearance import Scenery, make_scenery, marker_pixels, marker_visibility
 from coralmeter.render.base import RenderConfig
 from coralmeter.render.cameras import bounding_sphere, checked, make_cameras
 
@@ -26,6 +27,12 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
+MIXED_BACKGROUNDS = ("black", "uniform", "reef")
+"""What ``background="mixed"`` draws from, one per coral."""
+
+MARKER_KEY = "marker_placement"
+"""Entry of the render record (``"coralmeter_render"``) with the placed marker: dictionary, id, side, centre,
+corners (top-left, top-right, bottom-right, bottom-left of the black square) and the views that see it whole."""
 
 
 @dataclass
@@ -72,10 +79,11 @@ def render_scene(mesh: trimesh.Trimesh | str | Path, scene_dir: str | Path, conf
     """Render one mesh into a scene folder, atomically (a failed render leaves no folder).
 
     Writes ``transforms.json`` (cameras, frame paths, the settings under
-    ``"coralmeter_render"``), ``images/NNN.png`` (RGB, black background; not with
-    ``no_rgb``), ``masks/NNN.png`` (255 = coral) and ``depth/NNN.npy`` (float32 z-depth, 0 =
-    none). The cameras depend only on the seeds and the layout settings, so a ``no_rgb``
-    render has the same cameras as a full one.
+    ``"coralmeter_render"``, and with a marker its placement under `MARKER_KEY` there),
+    ``images/NNN.png`` (RGB, on ``config.background``; not with ``no_rgb``), ``masks/NNN.png``
+    (255 = coral) and ``depth/NNN.npy`` (float32 z-depth, 0 = none). Masks and depth are the
+    coral's alone, whatever the background and marker. The cameras depend only on the seeds
+    and the layout settings, so a ``no_rgb`` render has the same cameras as a full one.
 
     Args:
         mesh: the mesh or a mesh file.
@@ -87,14 +95,27 @@ def render_scene(mesh: trimesh.Trimesh | str | Path, scene_dir: str | Path, conf
         Seconds per stage.
 
     Raises:
-        CoralmeterError: on bad settings or an unreadable mesh.
+        CoralmeterError: on bad settings, an unreadable mesh, or a ground (reef, marker) with
+            views from below it.
+        MissingExtraError: for a marker without OpenCV.
     """
     checked(config)
     mesh = load_mesh(mesh)
-    camera_seed, light_seed = _seed_sequence(config.seed, seed).spawn(2)
+    # Children are numbered, so adding the last two kept every earlier render's cameras and lights.
+    camera_seed, light_seed, detail_seed, scenery_seed = _seed_sequence(config.seed, seed).spawn(4)
     centre, radius = bounding_sphere(mesh.vertices)
     cameras = make_cameras(config, centre, radius, np.random.default_rng(camera_seed))
     timings = RenderTimings()
+    pixel_size = min(float(np.dot(centre - camera.position, camera.forward)) / camera.fl_y for camera in cameras)
+    start = time.perf_counter()
+    background = config.background
+    if background == "mixed":
+        background = MIXED_BACKGROUNDS[np.random.default_rng(scenery_seed.spawn(1)[0]).integers(len(MIXED_BACKGROUNDS))]
+    scenery = make_scenery(background, config.marker, mesh.vertices, pixel_size, not config.no_rgb,
+                           np.random.default_rng(scenery_seed))
+    if scenery is not None:
+        scenery.check_cameras(cameras, config.layout)
+    timings.rgb += time.perf_counter() - start
     with contextlib.ExitStack() as stack:
         rasteriser = None
         if not config.no_rgb or config.depth_backend == "vtk":
@@ -102,12 +123,18 @@ def render_scene(mesh: trimesh.Trimesh | str | Path, scene_dir: str | Path, conf
 
             start = time.perf_counter()
             rasteriser = stack.enter_context(
-                VtkRenderer(mesh, config, np.random.default_rng(light_seed), centre, radius))
+                VtkRenderer(mesh, config, np.random.default_rng(light_seed), centre, radius,
+                            detail_rng=np.random.default_rng(detail_seed), pixel_size=pixel_size))
             timings.rgb += time.perf_counter() - start
         with atomic_dir(scene_dir) as folder:
-            frames = _render_views(mesh, cameras, config, rasteriser, folder, timings)
+            frames, scenery = _render_views(mesh, cameras, config, rasteriser, folder, timings, scenery)
             start = time.perf_counter()
-            extra = {RENDER_KEY: {**config.to_dict(), "coral_seed": int(seed), "version": __version__}}
+            record = {**config.to_dict(), "coral_seed": int(seed), "version": __version__}
+            if config.background == "mixed":
+                record["background_drawn"] = background
+            if scenery is not None and scenery.marker is not None:
+                record[MARKER_KEY] = scenery.marker.record()
+            extra = {RENDER_KEY: record}
             write_transforms(folder, frames, cameras, extra=extra)
             timings.write += time.perf_counter() - start
     log.info("rendered %d views into %s (raycast %.2fs, rgb %.2fs, write %.2fs)", len(cameras), scene_dir,
@@ -116,10 +143,19 @@ def render_scene(mesh: trimesh.Trimesh | str | Path, scene_dir: str | Path, conf
 
 
 def _render_views(mesh: trimesh.Trimesh, cameras: list[Camera], config: RenderConfig,
-                  rasteriser: VtkRenderer | None, folder: Path, timings: RenderTimings) -> list[dict[str, str]]:
-    """Masks and depth of every view, then colour images; returns the frames' file paths."""
+                  rasteriser: VtkRenderer | None, folder: Path, timings: RenderTimings,
+                  scenery: Scenery | None = None) -> tuple[list[dict[str, str]], Scenery | None]:
+    """Masks and depth of every view, then colour images.
+
+    The marker goes where the most views see it whole, which the coral's depth maps tell; the
+    scenery is drawn only after all the depth views, so VTK's z-buffer depth stays the coral's.
+
+    Returns:
+        The frames' file paths, and the scenery with its marker placed.
+    """
     frames = []
     masks = []
+    marker_seen = []
     if config.depth_backend == "raycast":
         from coralmeter.render.raycast import RaycastRenderer
 
@@ -143,19 +179,27 @@ def _render_views(mesh: trimesh.Trimesh, cameras: list[Camera], config: RenderCo
         timings.write += time.perf_counter() - start
         frames.append({"mask_path": f"masks/{name}.png", "depth_file_path": f"depth/{name}.npy"})
         masks.append(mask)
+        if scenery is not None and scenery.candidates:
+            marker_seen.append(marker_visibility(camera, depth, scenery.candidates))
+    if marker_seen:
+        scenery = scenery.place_marker(marker_seen)
     if config.no_rgb:
-        return frames
+        return frames, scenery
+    if scenery is not None:
+        rasteriser.add_scenery(scenery)
     for index, (camera, mask, frame) in enumerate(zip(cameras, masks, frames)):
         start = time.perf_counter()
         image = rasteriser.rgb(camera)
-        # Pixels whose centre misses the coral are background, so images and masks agree.
-        image[~mask] = 0
+        if scenery is None or scenery.background == "black":
+            # Pixels whose centre misses the coral (and the marker) are background, so images and masks agree.
+            keep = mask if scenery is None else mask | marker_pixels(camera, scenery.marker)
+            image[~keep] = 0
         timings.rgb += time.perf_counter() - start
         start = time.perf_counter()
         save_png(folder / "images" / f"{index:03d}.png", image)
         timings.write += time.perf_counter() - start
         frame["file_path"] = f"images/{index:03d}.png"
-    return frames
+    return frames, scenery
 
 
 def _render_task(task: tuple[str, str, RenderConfig, int]) -> str:

@@ -2,7 +2,9 @@
 
 One plotter is built per coral and reused for all its views: the mesh, material and 32
 scene lights stay, only the camera moves. Scene lights are directional and fixed in the
-world, so the lighting is consistent between views, as in the paper.
+world, so the lighting is consistent between views, as in the paper. Surface detail, ground,
+backdrop and marker (`coralmeter.render.appearance`) are drawn here too, into the colour
+images only: the z-buffer depth never sees the scenery.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import numpy as np
 import trimesh
 
 from coralmeter.io.scene import Camera
+from coralmeter.render.appearance import MARKER_PAPER, Scenery, dome_colours, textured_surface
 from coralmeter.render.base import RenderConfig
 
 
@@ -51,23 +54,36 @@ class VtkRenderer:
 
     Args:
         mesh: the coral.
-        config: material, lights and image size.
+        config: material, lights, image size and surface detail.
         rng: draws the light elevations.
         centre: (3,) bounding sphere centre, for tight clipping planes.
         radius: bounding sphere radius.
+        detail_rng: draws the surface detail (needed when ``config.texture > 0``).
+        pixel_size: the smallest pixel footprint at the colony among the views, scene units
+            (how finely the mesh is split for the detail; needed when ``config.texture > 0``).
     """
 
     def __init__(self, mesh: trimesh.Trimesh, config: RenderConfig, rng: np.random.Generator,
-                 centre: np.ndarray, radius: float):
+                 centre: np.ndarray, radius: float, detail_rng: np.random.Generator | None = None,
+                 pixel_size: float | None = None):
         import pyvista as pv
 
         self._centre = np.asarray(centre, dtype=np.float64)
         self._radius = float(radius)
+        self._scenery: Scenery | None = None
+        self._scenery_actors: list = []
+        vertices = np.asarray(mesh.vertices, dtype=np.float64)
         faces = np.asarray(mesh.faces, dtype=np.int64)
-        polydata = pv.PolyData(np.asarray(mesh.vertices, dtype=np.float64),
-                               np.c_[np.full(len(faces), 3), faces].ravel())
-        polydata.point_data["RGB"] = vertex_colors(mesh, config.default_color)
-        polydata.point_data["Normals"] = np.asarray(mesh.vertex_normals, dtype=np.float32)
+        colours = vertex_colors(mesh, config.default_color)
+        normals = np.asarray(mesh.vertex_normals, dtype=np.float32)
+        if config.texture > 0:
+            if detail_rng is None or pixel_size is None:
+                raise ValueError("surface detail (texture > 0) needs detail_rng and pixel_size")
+            vertices, faces, normals, colours = textured_surface(vertices, faces, normals, colours, config.texture,
+                                                                 pixel_size, detail_rng)
+        polydata = pv.PolyData(vertices, np.c_[np.full(len(faces), 3), faces].ravel())
+        polydata.point_data["RGB"] = colours
+        polydata.point_data["Normals"] = normals
         polydata.point_data.active_normals_name = "Normals"
         # VTK first tries an X display and logs a warning for each plotter when there is none.
         with pv.vtk_verbosity("off"):
@@ -90,6 +106,52 @@ class VtkRenderer:
         self._plotter.renderer.camera_set = True
         self._plotter.show(auto_close=False)
 
+    def add_scenery(self, scenery: Scenery) -> None:
+        """Draw the backdrop, ground and marker into the colour images from now on.
+
+        Ground, dome and marker are unlit: their colours already hold their (constant) shading.
+        """
+        import pyvista as pv
+
+        self._scenery = scenery
+        self._plotter.renderer.set_background(tuple(channel / 255.0 for channel in scenery.colour))
+        # No render here (each view renders anyway). Nearest first: opaque actors are drawn in the
+        # order added, so what lies behind fails the depth test before it is shaded.
+        if scenery.marker is not None and scenery.marker_texture is not None:
+            half = 0.5 * scenery.marker.side * MARKER_PAPER
+            self._add_square(scenery.marker.centre, half * scenery.marker.right, half * scenery.marker.up,
+                             scenery.marker_texture)
+        for layer in reversed(scenery.layers):
+            self._add_square(layer.centre, np.array([layer.half_side, 0.0, 0.0]), np.array([0.0, layer.half_side, 0.0]),
+                             layer.texture)
+        if scenery.zenith is not None:
+            dome = pv.Sphere(radius=scenery.reach, center=tuple(scenery.origin), theta_resolution=96,
+                             phi_resolution=48)
+            dome.point_data["RGB"] = dome_colours(dome.points, scenery.origin, scenery.colour, scenery.zenith)
+            self._scenery_actors.append(self._plotter.add_mesh(dome, scalars="RGB", rgb=True, lighting=False,
+                                                               show_scalar_bar=False, render=False))
+
+    def _add_square(self, centre: np.ndarray, right: np.ndarray, up: np.ndarray, texture: np.ndarray) -> None:
+        """An unlit textured square ``centre ± right ± up``; the texture's row 0 lies along ``+up``."""
+        import pyvista as pv
+        from vtkmodules.util.numpy_support import numpy_to_vtk
+        from vtkmodules.vtkCommonDataModel import vtkImageData
+
+        corners = np.stack([centre - right - up, centre + right - up, centre + right + up, centre - right + up])
+        square = pv.PolyData(corners, np.array([4, 0, 1, 2, 3]))
+        square.active_texture_coordinates = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]], np.float32)
+        # Built by hand: pyvista.Texture(array) takes most of a second on a 2048² image. VTK's
+        # first image row is at t = 0, hence the flip.
+        rows, columns = texture.shape[:2]
+        image = vtkImageData()
+        image.SetDimensions(columns, rows, 1)
+        image.GetPointData().SetScalars(numpy_to_vtk(np.ascontiguousarray(texture[::-1]).reshape(-1, 3), deep=True))
+        wrapped = pv.Texture()
+        wrapped.SetInputData(image)
+        wrapped.interpolate = True
+        wrapped.mipmap = True
+        self._scenery_actors.append(self._plotter.add_mesh(square, texture=wrapped, lighting=False, render=False))
+
     def _set_anti_aliasing(self, enabled: bool) -> None:
         # FXAA is unsupported on EGL/OSMesa builds of VTK, so SSAA it is; never for the z-buffer.
         if enabled and not self._anti_aliased:
@@ -98,7 +160,11 @@ class VtkRenderer:
             self._plotter.disable_anti_aliasing()
         self._anti_aliased = enabled
 
-    def _set_camera(self, camera: Camera) -> None:
+    def _show_scenery(self, visible: bool) -> None:
+        for actor in self._scenery_actors:
+            actor.SetVisibility(visible)
+
+    def _set_camera(self, camera: Camera, with_scenery: bool = False) -> None:
         if not (np.isclose(camera.cx, camera.width / 2) and np.isclose(camera.cy, camera.height / 2)
                 and np.isclose(camera.fl_x, camera.fl_y)):
             raise ValueError("the VTK renderer needs a centred principal point and square pixels")
@@ -110,17 +176,25 @@ class VtkRenderer:
         vtk_camera.SetViewAngle(camera.fov_y_degrees)
         along_axis = float(np.dot(self._centre - camera.position, camera.forward))
         near = max(along_axis - 1.01 * self._radius, 1e-3 * self._radius)
-        vtk_camera.SetClippingRange(near, along_axis + 1.01 * self._radius)
+        far = along_axis + 1.01 * self._radius
+        if with_scenery and self._scenery is not None:
+            # The ground in view is at least the camera's height away; a quarter of it keeps the
+            # near plane clear of the floor at the frame's bottom corners, and depth precision fine.
+            height = float(camera.position[2] - self._scenery.ground_z)
+            near = max(min(near, 0.25 * height), 1e-3 * self._radius)
+            far = max(far, float(np.linalg.norm(camera.position - self._scenery.origin)) + 1.01 * self._scenery.reach)
+        vtk_camera.SetClippingRange(near, far)
         self._plotter.render()
 
     def rgb(self, camera: Camera) -> np.ndarray:
         """The lit colour image of one view.
 
         Shape:
-            returns: (H, W, 3) uint8, black background.
+            returns: (H, W, 3) uint8; black background unless scenery was added.
         """
         self._set_anti_aliasing(self._anti_aliasing)
-        self._set_camera(camera)
+        self._show_scenery(True)
+        self._set_camera(camera, with_scenery=True)
         return np.asarray(self._plotter.image)[:, :, :3].copy()
 
     def depth(self, camera: Camera) -> np.ndarray:
@@ -130,6 +204,7 @@ class VtkRenderer:
             returns: (H, W) float32.
         """
         self._set_anti_aliasing(False)
+        self._show_scenery(False)
         self._set_camera(camera)
         negative_z = self._plotter.get_image_depth(fill_value=np.nan, reset_camera_clipping_range=False)
         return np.nan_to_num(-np.asarray(negative_z, dtype=np.float64), nan=0.0).astype(np.float32)

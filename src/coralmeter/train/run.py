@@ -51,7 +51,8 @@ def collate(items: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def train(dataset_root: str | Path, out: str | Path, config: TrainConfig, resume: str | Path | None = None,
-          progress: bool = True, train_ids: list[str] | None = None) -> TrainResult:
+          progress: bool = True, train_ids: list[str] | None = None,
+          init_weights: str | Path | None = None) -> TrainResult:
     """Train on the ``train`` split, early-stop on ``val``, calibrate σ on ``val``.
 
     The input recipe is read off the training and validation clouds and scenes (which must
@@ -66,6 +67,9 @@ def train(dataset_root: str | Path, out: str | Path, config: TrainConfig, resume
         resume: a Lightning checkpoint to continue from.
         progress: show Lightning's progress bar.
         train_ids: restrict training to these coral ids (learning curves, filtered splits).
+        init_weights: start from this model's weights (.pt or .ckpt of the same architecture),
+            e.g. to fine-tune the rendered-depth model on a smaller photo-path set; its
+            descriptor normalisation and target prior come with it.
     """
     started = time.time()
     # Lightning's start-up banners (accelerator, tips) are noise beside the progress bar.
@@ -91,6 +95,8 @@ def train(dataset_root: str | Path, out: str | Path, config: TrainConfig, resume
     stats = train_set.descriptor_stats()
     module = CoralModule(config.to_dict(), train_set.target_medians(), recipe.to_dict(),
                          None if stats is None else [stats[0].tolist(), stats[1].tolist()])
+    if init_weights is not None:
+        _load_initial_weights(module, init_weights, config)
     train_loader = DataLoader(train_set, batch_size=config.batch_size, shuffle=True, collate_fn=collate,
                               num_workers=config.num_workers, drop_last=len(train_set) > config.batch_size)
     val_loader = DataLoader(val_set, batch_size=config.batch_size, collate_fn=collate, num_workers=config.num_workers)
@@ -125,6 +131,16 @@ def train(dataset_root: str | Path, out: str | Path, config: TrainConfig, resume
                                        "calibration": model.calibration, "seconds": result.seconds,
                                        "recipe": recipe.to_dict(), **model.trained_on})
     return result
+
+
+def _load_initial_weights(module: CoralModule, path: str | Path, config: TrainConfig) -> None:
+    """The starting point of fine-tuning: another model's weights, which must be of this architecture."""
+    start = load_model(path)
+    if start.settings != config.model:
+        raise CoralmeterError(f"--init-weights {path} is a {start.settings.backbone} of other settings than this "
+                              "preset's model: fine-tune with the preset it was trained with")
+    module.model.load_state_dict(start.network.state_dict())
+    log.info("starting from the weights of %s", path)
 
 
 def _add_calibration(checkpoint: Path, calibration: dict[str, float], trained_on: dict[str, Any]) -> None:
