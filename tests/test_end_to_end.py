@@ -113,6 +113,24 @@ def test_training_resumes_from_a_checkpoint(small_dataset, tmp_path):
     assert first.weights.is_file()
 
 
+def test_fine_tuning_starts_from_the_given_weights(small_dataset, tmp_path):
+    import torch
+
+    from coralmeter.errors import CoralmeterError
+    from coralmeter.inference import load_model
+
+    config = preset("tiny")
+    config.max_epochs = 1
+    first = train(small_dataset, tmp_path / "first", config, progress=False)
+    config.lr = 0.0  # no step moves the weights: the fine-tuned model is the starting one
+    config.weight_decay = 0.0
+    tuned = train(small_dataset, tmp_path / "tuned", config, progress=False, init_weights=first.weights)
+    start, end = load_model(first.weights).network.state_dict(), load_model(tuned.weights).network.state_dict()
+    assert all(torch.equal(start[name], end[name]) for name in start if "running" not in name and "batches" not in name)
+    with pytest.raises(CoralmeterError, match="of other settings than this preset's model"):
+        train(small_dataset, tmp_path / "other", preset("cpu"), progress=False, init_weights=first.weights)
+
+
 @pytest.mark.slow
 def test_ddp_on_two_cpu_processes(small_dataset, tmp_path):
     config = preset("tiny")

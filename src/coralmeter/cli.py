@@ -294,7 +294,7 @@ def predict(scene: Positional[Path], checkpoint: Optional[Path] = None, extracto
 
 def demo(out: Path = Path("demo_out"), count: int = 7, seed: int = 900_000, width: int = 512, height: int = 384,
          views: int = 30, workers: int = 2) -> None:
-    """The main job end to end: fresh corals → render → extract → predict, with a table and a figure.
+    """The main job end to end: fresh corals → photo-like renders → predict from the photos alone, with a table and a figure.
 
     Args:
         out: working folder (a dataset folder plus the figure and table).
