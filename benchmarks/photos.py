@@ -54,7 +54,6 @@ def _subset(photos: Path, views: int, scratch: Path) -> tuple[Path, list[int]]:
 def _evaluate(task: tuple[str, str, str, dict, list[int], str]) -> list[dict]:
     import torch
 
-    from coralmeter.extract.base import robust_bounds  # noqa: F401  (loaded before timing)
     from coralmeter.predict import predict_scene
     from coralmeter.reconstruct.photos import export_photos
     from coralmeter.reconstruct.pipeline import ReconstructOptions, reconstruct, register_photos
