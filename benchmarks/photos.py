@@ -16,7 +16,8 @@ are exported (EXIF focal lengths only) and:
    path on the same colony's rendered scene (the shipped rendered-depth model).
 
 Writes OUT/<id>/ (photos, scene) and OUT/results.csv; prints per-form tables (markdown).
-Each coral is one task (OUT/<id>/rows.json): an interrupted run resumes.
+Steps 1-2 are one task per coral (OUT/<id>/rows.json): an interrupted run resumes, and a
+rerun redoes only step 3 (e.g. after installing a new photo model).
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ from coralmeter.parallel import run_tasks
 
 FIELDS = ["id", "morphology", "views", "registered", "rotation_deg", "centre_err", "mask_iou", "depth_err_median",
           "depth_err_p90", "depth_coverage", "scale_err", "volume_err", "area_err", "volume_z", "area_z",
-          "render_volume_err", "render_area_err", "refused", "seconds"]
+          "render_volume_err", "render_area_err", "model", "refused", "seconds"]
 
 
 def _subset(photos: Path, views: int, scratch: Path) -> tuple[Path, list[int]]:
@@ -54,7 +55,6 @@ def _subset(photos: Path, views: int, scratch: Path) -> tuple[Path, list[int]]:
 def _evaluate(task: tuple[str, str, str, dict, list[int], str]) -> list[dict]:
     import torch
 
-    from coralmeter.predict import predict_scene
     from coralmeter.reconstruct.photos import export_photos
     from coralmeter.reconstruct.pipeline import ReconstructOptions, reconstruct, register_photos
     from coralmeter.reconstruct.sfm import pose_errors
@@ -128,23 +128,40 @@ def _evaluate(task: tuple[str, str, str, dict, list[int], str]) -> list[dict]:
     cm_per_true_unit = truth["marker_cm"] / marker if marker else None
     if scene.unit_cm is not None and cm_per_true_unit:
         row["scale_err"] = scene.unit_cm * units_per_true / cm_per_true_unit - 1.0
-    try:
-        prediction, _ = predict_scene(scene_dir, cache_dir=None)
-        scale = cm_per_true_unit if prediction.units == "cm" else 1.0
-        for target, power in (("volume", 3), ("surface_area", 2)):
-            true_value = truth[target] * scale**power
-            error = getattr(prediction, target) - true_value
-            key = "volume" if target == "volume" else "area"
-            row[f"{key}_err"] = error / true_value
-            row[f"{key}_z"] = error / getattr(prediction, f"{target}_std")
-    except CoralmeterError as error:
-        row["refused"] = str(error)[:200]
-    rendered, _ = predict_scene(source_scene, cache_dir=None, extractor_options={})
-    row["render_volume_err"] = rendered.volume / truth["volume"] - 1.0
-    row["render_area_err"] = rendered.surface_area / truth["surface_area"] - 1.0
     rows.append(row)
     (out_dir / "rows.json").write_text(json.dumps(rows))
     return rows
+
+
+def _predict(rows: list[dict], dataset: Dataset, out: Path, marker_cm: float) -> None:
+    """Volume and area of every reconstructed colony (the model its capture kind picks), beside the rendered-depth path."""
+    from coralmeter.inference import default_checkpoint, load_model
+    from coralmeter.predict import predict_scene
+
+    photo_model, render_model = load_model(default_checkpoint("photos")), load_model(default_checkpoint("rendered"))
+    records = {record.id: record for record in dataset.records()}
+    for row in rows:
+        scene_dir = out / row["id"] / "scene"
+        if not (scene_dir / "transforms.json").is_file() or row["views"] != max(r["views"] for r in rows):
+            continue
+        record = records[row["id"]]
+        source = dataset.scene_dir(record.id)
+        marker = float(load_scene(source).meta.get("coralmeter_render", {}).get("marker", 0.0))
+        try:
+            prediction, _ = predict_scene(scene_dir, model=photo_model)
+        except CoralmeterError as error:
+            row["refused"] = str(error)[:200]
+            continue
+        scale = marker_cm / marker if prediction.units == "cm" and marker else 1.0
+        for target, key, power in (("volume", "volume", 3), ("surface_area", "area", 2)):
+            truth = getattr(record, target) * scale**power
+            error = getattr(prediction, target) - truth
+            row[f"{key}_err"] = error / truth
+            row[f"{key}_z"] = error / getattr(prediction, f"{target}_std")
+        rendered, _ = predict_scene(source, model=render_model)
+        row["render_volume_err"] = rendered.volume / record.volume - 1.0
+        row["render_area_err"] = rendered.surface_area / record.surface_area - 1.0
+        row["model"] = Path(photo_model.source).name
 
 
 def _table(rows: list[dict], views: int) -> str:
@@ -165,9 +182,9 @@ def _table(rows: list[dict], views: int) -> str:
     full = views == max(int(r["views"]) for r in rows)
     if full:
         lines.append("| form | n | registered | refused | rot ° (median) | centre % | mask IoU | depth err % (median / p90) "
-                     "| coverage | scale err % | volume MAPE % | area MAPE % | | z-coverage 90 % vol / area | "
+                     "| coverage | scale err % | volume MAPE % | area MAPE % | μ ± 1.645σ covers vol / area | "
                      "rendered-depth path MAPE % vol / area |")
-        lines.append("|---|" + "---|" * 14)
+        lines.append("|---|" + "---|" * 13)
     else:
         lines.append(f"| form | n | registered of {views} (mean) | refused | rot ° (median) | centre % (median) |")
         lines.append("|---|---|---|---|---|---|")
@@ -186,7 +203,7 @@ def _table(rows: list[dict], views: int) -> str:
             f"{stat(items, 'depth_err_median', 100)} / {stat(items, 'depth_err_p90', 100)} | "
             f"{stat(items, 'depth_coverage', fmt='{:.2f}')} | {stat(items, 'scale_err', 100, absolute=True)} | "
             f"{stat(answered, 'volume_err', 100, absolute=True, fmt='{:.1f}')} | "
-            f"{stat(answered, 'area_err', 100, absolute=True, fmt='{:.1f}')} | | {cover('volume_z')} / {cover('area_z')} | "
+            f"{stat(answered, 'area_err', 100, absolute=True, fmt='{:.1f}')} | {cover('volume_z')} / {cover('area_z')} | "
             f"{stat(items, 'render_volume_err', 100, absolute=True, fmt='{:.1f}')} / "
             f"{stat(items, 'render_area_err', 100, absolute=True, fmt='{:.1f}')} |")
     return "\n".join(lines)
@@ -218,11 +235,16 @@ def main() -> None:
     started = time.perf_counter()
     for rows in run_tasks(_evaluate, tasks, workers=args.workers, description="photos", progress=True):
         done += rows
+    for row in done:
+        row["views"] = int(row["views"])
+    _predict(done, dataset, args.out, args.marker_cm)
     with open(results_path, "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=FIELDS)
         writer.writeheader()
         writer.writerows(done)
-    print(f"{len(records)} corals, stereo {args.stereo}, {time.perf_counter() - started:.0f} s this run\n")
+    models = sorted({r.get("model") for r in done if r.get("model")})
+    print(f"{len(records)} corals, stereo {args.stereo}, photo model {', '.join(models) or '-'}, "
+          f"{time.perf_counter() - started:.0f} s this run\n")
     for views in sorted({int(r["views"]) for r in done}, reverse=True):
         print(f"### {views} views\n")
         print(_table([{**r, "views": int(r["views"])} for r in done], views))

@@ -53,8 +53,9 @@ class ReconstructOptions:
     """Scale target seen in the photos, e.g. aruco:4x4:5cm (dictionary and marker side)."""
     max_dimension: str | None = None
     """The colony's real largest extent (e.g. 12.5cm), recorded as the scene's scale."""
-    stereo: str = "default"
-    """Multi-view stereo preset: default (accurate) or fast (lower resolution, fewer neighbours)."""
+    stereo: str = "fast"
+    """Multi-view stereo preset: fast (half resolution; what the shipped photo model was trained on) or default
+    (full resolution: depth maps about 1.6x as accurate, 4x slower)."""
     max_image_size: int = 1024
     """Photos larger than this (long side, pixels) are scaled down first."""
     sfm: SfmOptions = field(default_factory=SfmOptions)

@@ -121,8 +121,8 @@ def _pycolmap():
         import pycolmap
     except ImportError as error:
         raise MissingExtraError("pycolmap", "photos", "cameras from photos") from error
-    # COLMAP logs every step at INFO through glog; keep it for --debug only.
-    pycolmap.logging.minloglevel = 0 if logger.isEnabledFor(logging.DEBUG) else 2
+    # COLMAP logs every step through glog (and a failed mapper as an error we handle): --debug only.
+    pycolmap.logging.minloglevel = 0 if logger.isEnabledFor(logging.DEBUG) else 3
     return pycolmap
 
 
