@@ -202,8 +202,8 @@ def grabcut_mask(image: np.ndarray, foreground: np.ndarray, background: np.ndarr
     """Colony mask by OpenCV's GrabCut, seeded with pixels known to be colony or not.
 
     Around the foreground (and probable) seeds lies a band of probable colony as wide as their
-    spacing, then a wider one of probable background; pixels farther from every seed and outside
-    the seeds' convex hull are background for sure. Background seeds within the probable-colony band are dropped: ground
+    spacing, then a wider one of probable background; pixels farther from every seed are
+    background for sure (with background seeds given, only outside the seeds' convex hull). Background seeds within the probable-colony band are dropped: ground
     behind the colony projects there although it is hidden.
 
     Args:
@@ -233,11 +233,15 @@ def grabcut_mask(image: np.ndarray, foreground: np.ndarray, background: np.ndarr
     to_seed, near, far = _seed_bands(cv2, np.concatenate([seeds, maybe]), small_height, small_width)
     labels = np.full((small_height, small_width), cv2.GC_PR_BGD, dtype=np.uint8)
     labels[to_seed <= near] = cv2.GC_PR_FGD
-    # Inside the seeds' convex hull a region without seeds may still be colony (a smooth or
-    # overexposed patch gives SfM no features): GrabCut decides there, it is never sure background.
-    hull = np.zeros((small_height, small_width), dtype=np.uint8)
-    cv2.fillConvexPoly(hull, cv2.convexHull(seeds.astype(np.int32)), 1)
-    labels[(to_seed > far) & (hull == 0)] = cv2.GC_BGD
+    far_away = to_seed > far
+    if background is not None:
+        # Inside the seeds' convex hull a region without seeds may still be colony (a smooth or
+        # overexposed patch gives SfM no features); with background seeds to show the gaps,
+        # GrabCut decides there rather than taking it for background.
+        hull = np.zeros((small_height, small_width), dtype=np.uint8)
+        cv2.fillConvexPoly(hull, cv2.convexHull(seeds.astype(np.int32)), 1)
+        far_away &= hull == 0
+    labels[far_away] = cv2.GC_BGD
     if background is None:
         ring = np.zeros((small_height, small_width), dtype=bool)
         ring[0], ring[-1], ring[:, 0], ring[:, -1] = True, True, True, True
