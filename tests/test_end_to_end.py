@@ -68,7 +68,8 @@ def test_pipeline_end_to_end(small_dataset, tmp_path, capsys):
     assert main(["predict", str(scene), "--checkpoint", str(result.weights), "--json"]) == 0
     answer = json.loads(capsys.readouterr().out)
     assert set(answer) == {"volume", "volume_std", "surface_area", "surface_area_std", "units", "extractor",
-                           "n_points", "checkpoint", "warnings"}
+                           "n_points", "checkpoint", "warnings", "steps", "photos"}
+    assert answer["steps"] == ["extract", "predict"] and answer["photos"] is None
     assert "scale_unknown" in [w["code"] for w in answer["warnings"]]
     assert answer["units"] == "normalized" and answer["volume"] > 0 and answer["surface_area_std"] > 0
 
