@@ -179,7 +179,13 @@ def reconstruct(photos: str | Path, out: str | Path, options: ReconstructOptions
     if out.resolve() == photos_dir.resolve() or photos_dir.resolve() in out.resolve().parents:
         raise CoralmeterError(f"the scene folder {out} lies inside the photo folder {photos_dir}: write it elsewhere")
     started = time.perf_counter()
+    from tqdm.auto import tqdm
+
+    # Stereo has its own bar; this one says which step the long ones (SfM, GrabCut) are at.
+    steps = tqdm(total=4, desc="reconstruct: cameras", disable=not progress, unit="step", leave=False)
     registration = register_photos(photos_dir, options)
+    steps.update()
+    steps.set_description("reconstruct: masks")
     names, images, masks, mask_report, result = (registration.names, registration.images, registration.masks,
                                                  registration.mask_report, registration.result)
     seconds = dict(registration.seconds)
@@ -199,12 +205,16 @@ def reconstruct(photos: str | Path, out: str | Path, options: ReconstructOptions
     seconds["masks"] += time.perf_counter() - mark
     _check_masks(masks, [names[i] for i in keep])
     report["steps"].append("masks")
+    steps.update()
+    steps.set_description("reconstruct: stereo")
     report["masks"] = mask_report
 
     mark = time.perf_counter()
     depths = _stereo(cameras, images, masks, points, options, progress)
     seconds["stereo"] = time.perf_counter() - mark
     report["steps"].append("stereo")
+    steps.update()
+    steps.set_description("reconstruct: scale and files")
     report["stereo"] = {"preset": options.stereo,
                         "coverage": [float((d > 0).sum() / max(1, m.sum())) for (d, _), m in zip(depths, masks)]}
 
@@ -223,6 +233,8 @@ def reconstruct(photos: str | Path, out: str | Path, options: ReconstructOptions
     report["used_photos"] = [names[i] for i in keep]
     report["options"] = _jsonable(asdict(options))
 
+    steps.update()
+    steps.close()
     with atomic_dir(out) as folder:
         frames = []
         for index, (image, mask, (depth, confidence)) in enumerate(zip(images, masks, depths)):
