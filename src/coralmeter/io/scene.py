@@ -319,6 +319,31 @@ def _check_camera(path: Path, index: int, intrinsics: dict[str, float], matrix: 
                               "translation, last row 0 0 0 1): scale the scene through \"scale\", not the cameras")
 
 
+def axes_meeting_point(cameras: list[Camera], pull: float = 0.0) -> np.ndarray | None:
+    """The point nearest (least squares) to every camera's optical axis: where the cameras look.
+
+    Args:
+        cameras: the cameras.
+        pull: weight (per camera) of a pull toward the cameras' mean position, which keeps the
+            system solvable when the axes are (nearly) parallel.
+
+    Shape:
+        returns: (3,), or None when the axes are (nearly) parallel and ``pull`` is 0.
+    """
+    system, rhs = np.zeros((3, 3)), np.zeros(3)
+    for camera in cameras:
+        projector = np.eye(3) - np.outer(camera.forward, camera.forward)
+        system += projector
+        rhs += projector @ camera.position
+    if pull > 0:
+        weight = pull * len(cameras)
+        mean = np.mean([camera.position for camera in cameras], axis=0)
+        return np.linalg.solve(system + weight * np.eye(3), rhs + weight * mean)
+    if np.linalg.cond(system) > 1e8:
+        return None
+    return np.linalg.solve(system, rhs)
+
+
 def _resolve(root: Path, relative: Any) -> Path | None:
     if relative is None:
         return None

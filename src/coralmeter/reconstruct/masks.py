@@ -21,7 +21,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from coralmeter.errors import CoralmeterError, MissingExtraError
-from coralmeter.io.scene import Camera
+from coralmeter.io.scene import Camera, axes_meeting_point
 
 logger = logging.getLogger(__name__)
 
@@ -434,15 +434,10 @@ def _axes_convergence(cameras: list[Camera]) -> np.ndarray:
     Shape:
         returns: (3,).
     """
-    system, target = np.zeros((3, 3)), np.zeros(3)
-    for camera in cameras:
-        forward = camera.forward
-        projector = np.eye(3) - np.outer(forward, forward)
-        system += projector
-        target += projector @ camera.position
-    if np.linalg.cond(system) > 1e8:
+    point = axes_meeting_point(cameras)
+    if point is None:
         raise CoralmeterError("the cameras' optical axes are parallel: photograph the colony from several sides")
-    return np.linalg.solve(system, target)
+    return point
 
 
 def ground_plane(points: np.ndarray, cameras: list[Camera]) -> tuple[np.ndarray, float, float] | None:

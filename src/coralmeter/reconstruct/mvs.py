@@ -32,7 +32,7 @@ from scipy import ndimage
 from tqdm import tqdm
 
 from coralmeter.errors import CoralmeterError
-from coralmeter.io.scene import Camera
+from coralmeter.io.scene import Camera, axes_meeting_point
 
 log = logging.getLogger(__name__)
 
@@ -680,15 +680,7 @@ def _axes_centre(cameras: list[Camera]) -> np.ndarray:
 
     The pull keeps the system solvable when the axes are (nearly) parallel.
     """
-    system = np.zeros((3, 3))
-    rhs = np.zeros(3)
-    for camera in cameras:
-        projector = np.eye(3) - np.outer(camera.forward, camera.forward)
-        system += projector
-        rhs += projector @ camera.position
-    positions = np.array([c.position for c in cameras])
-    weight = 1e-6 * len(cameras)
-    return np.linalg.solve(system + weight * np.eye(3), rhs + weight * positions.mean(axis=0))
+    return axes_meeting_point(cameras, pull=1e-6)
 
 
 def _hull_ranges(cameras: list[Camera], masks: list[np.ndarray], resolution: int = 64) -> list[tuple[float, float]]:

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from coralmeter.errors import CoralmeterError, MissingExtraError
-from coralmeter.io.scene import OPENGL_TO_OPENCV, Camera
+from coralmeter.io.scene import OPENGL_TO_OPENCV, Camera, axes_meeting_point
 
 logger = logging.getLogger(__name__)
 
@@ -152,18 +152,12 @@ def convergence_point(cameras: list[Camera]) -> np.ndarray:
     Shape:
         returns: (3,).
     """
-    normal_sum = np.zeros((3, 3))
-    rhs = np.zeros(3)
-    for camera in cameras:
-        direction = camera.forward
-        projector = np.eye(3) - np.outer(direction, direction)
-        normal_sum += projector
-        rhs += projector @ camera.position
-    if np.linalg.cond(normal_sum) > 1e8:
+    point = axes_meeting_point(cameras)
+    if point is None:
         # Parallel axes (a single view, or a straight pass): fall back to in front of the cameras.
         distance = np.median([np.linalg.norm(c.position) for c in cameras]) or 1.0
         return np.mean([c.position + distance * c.forward for c in cameras], axis=0)
-    return np.linalg.solve(normal_sum, rhs)
+    return point
 
 
 def up_direction(cameras: list[Camera], centre: np.ndarray) -> np.ndarray:
