@@ -68,8 +68,8 @@ def test_pipeline_end_to_end(small_dataset, tmp_path, capsys):
     assert main(["predict", str(scene), "--checkpoint", str(result.weights), "--json"]) == 0
     answer = json.loads(capsys.readouterr().out)
     assert set(answer) == {"volume", "volume_std", "surface_area", "surface_area_std", "units", "extractor",
-                           "n_points", "checkpoint", "warnings", "steps", "photos"}
-    assert answer["steps"] == ["extract", "predict"] and answer["photos"] is None
+                           "n_points", "checkpoint", "warnings", "steps", "photos", "novelty"}
+    assert answer["steps"] == ["extract", "predict"] and answer["photos"] is None and answer["novelty"] is None
     assert "scale_unknown" in [w["code"] for w in answer["warnings"]]
     assert answer["units"] == "normalized" and answer["volume"] > 0 and answer["surface_area_std"] > 0
 
@@ -89,6 +89,23 @@ def test_pipeline_end_to_end(small_dataset, tmp_path, capsys):
     flagged = (tmp_path / "kept.flagged.csv").read_text().splitlines()[1:]
     assert len(kept) + len(flagged) == SPLITS.count("train") and 1 <= len(flagged) < 4
     assert all("relative" in line or "absolute" in line for line in flagged)
+
+    # σ widening for unlike inputs, fitted on held-out corals, travels in the calibrated model
+    calibrated = tmp_path / "calibrated.pt"
+    assert main(["calibrate", "--fit", str(small_dataset), "--reference", str(small_dataset), "--reference-split", "all",
+                 "--checkpoint", str(result.weights), "--out", str(calibrated)]) == 0
+    assert "coverage" in capsys.readouterr().out
+    widened = load_model(calibrated)
+    assert widened.novelty is not None and widened.novelty.fitted_on["sources"]["dataset"]["n"] == len(SPLITS)
+    assert main(["predict", str(scene), "--checkpoint", str(calibrated), "--json"]) == 0
+    answer = json.loads(capsys.readouterr().out)
+    assert answer["novelty"]["views"] == 8 and answer["novelty"]["descriptor_distance"] >= 0
+    assert main(["evaluate", "--dataset", str(small_dataset), "--checkpoint", str(calibrated),
+                 "--out", str(tmp_path / "eval_widened")]) == 0
+    assert "novelty" in (tmp_path / "eval_widened" / "predictions.csv").read_text().splitlines()[0]
+    assert main(["calibrate", "--fit", str(small_dataset), "--reference", str(small_dataset),
+                 "--checkpoint", str(result.weights), "--out", str(tmp_path / "few.pt")]) == 2
+    assert "reference set needs more than" in capsys.readouterr().err
 
     # clouds made without the noise model are refused by name, and measured with --force
     clean = tmp_path / "clean"

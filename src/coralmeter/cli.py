@@ -191,6 +191,34 @@ def evaluate(dataset: Path, out: Path, checkpoint: Optional[Path] = None,
     print(f"written to {out}")
 
 
+def baseline(dataset: Path, method: str, out: Path, split: Literal[SPLITS + ("all",)] = "test",
+             extractor: ExtractorName = "depth", fit_on: Optional[Literal[SPLITS]] = None,
+             alpha: Optional[float] = None, resolution: Optional[int] = None) -> None:
+    """Measure a split with a geometric baseline (no learning): metrics.json and predictions.csv.
+
+    Args:
+        dataset: a dataset folder with extracted point clouds.
+        method: convex_hull, alpha_shape, poisson, visual_hull or tsdf.
+        out: folder for the outputs.
+        split: which corals.
+        extractor: which clouds.
+        fit_on: alpha_shape: choose alpha on this split (a grid from 0.01 to 0.5) first.
+        alpha: alpha_shape: circumradius limit, normalised units (largest extent 1).
+        resolution: poisson, visual_hull, tsdf: grid cells along the longest side.
+    """
+    from coralmeter.baselines import run_baseline
+
+    options = {name: value for name, value in (("alpha", alpha), ("resolution", resolution)) if value is not None}
+    metrics = run_baseline(dataset, out, method, split=split, extractor=extractor, options=options, fit_on=fit_on)
+    if "alpha_fit" in metrics:
+        print(f"alpha {metrics['options']['alpha']:.4g}, fitted on {metrics['alpha_fit']['n']} {fit_on} corals")
+    for target in ("volume", "surface_area"):
+        m = metrics[target]
+        print(f"{target:13s} MAPE {m['mape_mean']:6.2f} % (median {m['mape_median']:.2f} %)  MAE {m['mae']:.4g}  "
+              f"RMSE {m['rmse']:.4g}  n={m['n']}")
+    print(f"{method}: {metrics['seconds_per_coral']:.2f} s per coral; written to {out}")
+
+
 def filter_corals(run: Path, dataset: Path, out: Path, share: float = 0.03,
                   split: Literal["train", "val", "all"] = "train") -> None:
     """Flag the worst-predicted corals (the paper's dataset-filtering step) and write the kept ids.
@@ -206,6 +234,30 @@ def filter_corals(run: Path, dataset: Path, out: Path, share: float = 0.03,
 
     kept, flagged = filter_dataset(run, dataset, out, share=share, split=split)
     print(f"flagged {len(flagged)} corals, kept {len(kept)}; ids in {out}")
+
+
+def calibrate(fit: list[Path], reference: Path, out: Path, checkpoint: Optional[Path] = None,
+              reference_split: Literal[SPLITS + ("all",)] = "train", fit_split: Literal[SPLITS + ("all",)] = "all") -> None:
+    """Fit how σ widens for inputs unlike the training set; write the calibrated model.
+
+    Args:
+        fit: calibration datasets held out from training, each one source (the validation split,
+            other captures, other generators), extracted as the model's recipe says.
+        reference: a dataset of the model's training corals, extracted as trained.
+        out: the calibrated model file to write (.pt).
+        checkpoint: the model to calibrate (default: the shipped model).
+        reference_split: which corals of the reference dataset.
+        fit_split: which corals of each calibration dataset.
+    """
+    from coralmeter.evaluate.calibrate import calibrate as run_calibration
+
+    report = run_calibration(checkpoint, reference, fit, out, reference_split=reference_split, fit_split=fit_split)
+    print(f"{'source':24s} {'n':>4s}  volume 90% coverage  area 90% coverage")
+    for source, entry in report.items():
+        v, a = entry["volume"], entry["surface_area"]
+        print(f"{source:24s} {entry['n']:4d}  {v['coverage_before']:.2f} → {v['coverage_after']:.2f}"
+              f"          {a['coverage_before']:.2f} → {a['coverage_after']:.2f}")
+    print(f"written to {out}")
 
 
 def _default_cache_dir() -> Path:
@@ -334,7 +386,9 @@ def commands(args: list[str]) -> dict[str, Callable[..., None]]:
         "extract": _extract_command(EXTRACTORS.check(extractor)),
         "train": _train_command(PRESETS.check(chosen_preset)),
         "evaluate": evaluate,
+        "baseline": baseline,
         "filter": filter_corals,
+        "calibrate": calibrate,
         "reconstruct": reconstruct,
         "reconstruct-dataset": reconstruct_dataset,
         "predict": predict,

@@ -26,6 +26,7 @@ from coralmeter.io.atomic import atomic_path
 from coralmeter.io.scene import Scene
 from coralmeter.models.descriptors import DescriptorCache, descriptor_groups, model_descriptors
 from coralmeter.models.settings import ModelSettings
+from coralmeter.novelty import Novelty
 from coralmeter.recipe import InputRecipe
 
 log = logging.getLogger(__name__)
@@ -63,6 +64,8 @@ class LoadedModel:
         source: the checkpoint path.
         trained_on: a description of the training data.
         train_config: the resolved training config, as a dict.
+        novelty: the reference set and σ widening for unlike inputs (``coralmeter calibrate``);
+            None: σ is the network's times ``calibration``.
     """
 
     network: torch.nn.Module
@@ -73,15 +76,19 @@ class LoadedModel:
     source: str = ""
     trained_on: dict[str, Any] = field(default_factory=dict)
     train_config: dict[str, Any] = field(default_factory=dict)
+    novelty: Novelty | None = None
 
 
 def model_record(settings: ModelSettings, recipe: InputRecipe, target_prior: dict[str, float],
                  calibration: dict[str, float] | None = None, trained_on: dict[str, Any] | None = None,
-                 train_config: dict[str, Any] | None = None) -> dict[str, Any]:
+                 train_config: dict[str, Any] | None = None, novelty: Novelty | None = None) -> dict[str, Any]:
     """What every model file carries beside the weights (``calibration`` None = not yet fitted)."""
-    return {"model": dataclasses.asdict(settings), "recipe": recipe.to_dict(), "target_prior": dict(target_prior),
-            "calibration": None if calibration is None else dict(calibration),
-            "trained_on": dict(trained_on or {}), "train_config": dict(train_config or {})}
+    record = {"model": dataclasses.asdict(settings), "recipe": recipe.to_dict(), "target_prior": dict(target_prior),
+              "calibration": None if calibration is None else dict(calibration),
+              "trained_on": dict(trained_on or {}), "train_config": dict(train_config or {})}
+    if novelty is not None:
+        record["novelty"] = novelty.to_dict()
+    return record
 
 
 def _legacy_record(data: dict[str, Any]) -> dict[str, Any]:
@@ -154,10 +161,15 @@ def load_model(path: str | Path | None = None) -> LoadedModel:
     calibration = record.get("calibration")
     if calibration is None:
         log.warning("%s has no σ calibration (training did not finish): σ is the network's own", path)
+    novelty = Novelty.from_dict(record["novelty"]) if isinstance(record.get("novelty"), dict) else None
+    if isinstance(record.get("novelty"), dict) and novelty is None:
+        log.warning("%s has a σ widening of another version: σ is not widened for unlike inputs (rerun 'coralmeter "
+                    "calibrate')", path)
     return LoadedModel(network=network, settings=settings, recipe=recipe,
                        calibration={t: float((calibration or {}).get(t, 1.0)) for t in TARGETS},
                        calibrated=calibration is not None, source=str(path),
-                       trained_on=dict(record.get("trained_on", {})), train_config=dict(record.get("train_config", {})))
+                       trained_on=dict(record.get("trained_on", {})), train_config=dict(record.get("train_config", {})),
+                       novelty=novelty)
 
 
 def export_weights(model: LoadedModel, path: str | Path) -> None:
@@ -165,7 +177,8 @@ def export_weights(model: LoadedModel, path: str | Path) -> None:
     payload = {
         "format": WEIGHTS_FORMAT,
         **model_record(model.settings, model.recipe, model.network.target_prior(),
-                       model.calibration if model.calibrated else None, model.trained_on, model.train_config),
+                       model.calibration if model.calibrated else None, model.trained_on, model.train_config,
+                       model.novelty),
         "state_dict": dict(model.network.state_dict()),
     }
     with atomic_path(path) as tmp:
@@ -184,6 +197,29 @@ class Prediction:
     descriptors_out_of_range: int = 0
     """How many of the cloud's descriptors lie beyond the training range (where the model clamps them)."""
     n_descriptors: int = 0
+    novelty: dict[str, Any] | None = None
+    """With a σ widening: ``{"descriptor_distance", "views", "widening": {target: factor}}``
+    (the distance in units of a typical training coral's; the scene's views, None without a
+    scene, when the views count as the training scenes'; the factor by which σ was widened)."""
+    network_std: dict[str, float] | None = None
+    """Per target, the network's σ (its variance plus the passes' spread) before any calibration."""
+
+
+def standardised_descriptors(model: LoadedModel, descriptors: np.ndarray) -> np.ndarray:
+    """Descriptors in training standard deviations (as the heads see them, before clamping)."""
+    network = model.network
+    return ((torch.as_tensor(descriptors) - network.descriptor_mean) / network.descriptor_std).numpy()
+
+
+def scene_views(scene: Scene | str | Path | None) -> int | None:
+    """Number of views of a scene (None when no scene is given)."""
+    if scene is None:
+        return None
+    if not isinstance(scene, Scene):
+        from coralmeter.io.scene import load_scene
+
+        scene = load_scene(scene)
+    return len(scene.frames)
 
 
 @torch.no_grad()
@@ -202,7 +238,8 @@ def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: 
         cache: where the cloud's descriptors are kept (None: computed afresh).
 
     The spread of the passes adds to the network's own variance, then the calibration factor
-    (fit on the validation split) scales the standard deviation.
+    (fit on the validation split) scales the standard deviation — or, for a model with a σ
+    widening (:mod:`coralmeter.novelty`), σ grows with how unlike the training set the input is.
     """
     points, confidence = model_points(cloud)
     rng = np.random.default_rng(seed)
@@ -218,11 +255,25 @@ def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: 
         descriptors = torch.from_numpy(np.repeat(descriptors[None], passes, axis=0))
     outputs = model.network(torch.from_numpy(batch), descriptors)
     values: dict[str, float] = {}
+    network_std: dict[str, float] = {}
     for target in TARGETS:
         mu, log_var = (t.double().numpy() for t in outputs[target])
-        variance = float(np.exp(log_var).mean() + mu.var())
-        factor = model.calibration[target] if calibrated else 1.0
+        network_std[target] = float(np.sqrt(np.exp(log_var).mean() + mu.var()))
         values[target] = float(mu.mean())
-        values[f"{target}_std"] = float(np.sqrt(variance)) * factor
+        values[f"{target}_std"] = network_std[target] * (model.calibration[target] if calibrated else 1.0)
+    novelty = None
+    if model.novelty is not None and calibrated:
+        views = scene_views(scene)
+        standard = None if descriptors is None else standardised_descriptors(model, descriptors[0].numpy())
+        features = model.novelty.features(standard, model.novelty.trained_views if views is None else views)
+        widening = {}
+        for target in TARGETS:
+            relative = model.novelty.relative_std(target, network_std[target] / values[target], features)
+            std = relative * values[target]
+            widening[target] = std / max(values[f"{target}_std"], 1e-300)
+            values[f"{target}_std"] = std
+        novelty = {"descriptor_distance": None if standard is None else model.novelty.descriptor_distance(standard),
+                   "views": views, "widening": widening}
     return Prediction(n_points=len(cloud), descriptors_out_of_range=outside,
-                      n_descriptors=0 if descriptors is None else int(descriptors.shape[-1]), **values)
+                      n_descriptors=0 if descriptors is None else int(descriptors.shape[-1]), novelty=novelty,
+                      network_std=network_std, **values)

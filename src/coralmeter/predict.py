@@ -31,6 +31,9 @@ class ScenePrediction:
     """What ran: "reconstruct" (photos → scene) first when predict was given photos."""
     photos: dict | None = None
     """For photos: ``{"found", "used", "scene"}`` (photos in the folder, photos registered, the scene written)."""
+    novelty: dict | None = None
+    """With a model calibrated for unlike inputs: ``{"descriptor_distance", "views", "widening"}``
+    (how far the input lies from the training corals, and the factor σ was widened by)."""
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -105,7 +108,7 @@ def predict_scene(scene: str | Path, checkpoint: str | Path | None = None, extra
         surface_area=normalised.surface_area * factor_area,
         surface_area_std=normalised.surface_area_std * factor_area,
         units="cm" if length_cm else "normalized", extractor=extractor, n_points=len(cloud),
-        checkpoint=model.source, warnings=warnings,
+        checkpoint=model.source, warnings=warnings, novelty=normalised.novelty,
     )
     return result, {"extract_s": extracted - started, "predict_s": predicted - extracted, "length_cm": length_cm}
 

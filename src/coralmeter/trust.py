@@ -12,6 +12,7 @@ Each warning is ``{"code": ..., "message": ...}`` with a stable short code:
 | ``capture_differs`` | the scene was captured otherwise than the training scenes (render settings) |
 | ``points_filtered`` | most points were dropped as outliers before the colony's size was measured |
 | ``out_of_range`` | descriptors of the capture lie beyond the training set's range (clamped at ±5σ) |
+| ``unfamiliar`` | the input is far from the training corals (descriptors, views), so σ was widened more than ×1.5 |
 | ``sigma_uncalibrated`` | the checkpoint's σ was never calibrated |
 | ``scale_unknown`` | no length was given: the answer is in normalised units |
 
@@ -24,6 +25,7 @@ from __future__ import annotations
 from coralmeter.errors import CoralmeterError
 from coralmeter.extract.base import PointCloud
 from coralmeter.inference import Prediction
+from coralmeter.novelty import WIDENED_WARNING
 from coralmeter.io.scene import Scene
 from coralmeter.recipe import InputRecipe, capture_kind
 
@@ -109,10 +111,24 @@ def descriptor_warnings(out_of_range: int, total: int) -> list[WarningEntry]:
     return []
 
 
+def novelty_warnings(prediction: Prediction) -> list[WarningEntry]:
+    """Doubts from a σ that had to be widened much for an input unlike the training corals."""
+    novelty = prediction.novelty
+    if not novelty or max(novelty["widening"].values()) <= WIDENED_WARNING:
+        return []
+    widening = novelty["widening"]
+    distance = novelty.get("descriptor_distance")
+    why = [] if distance is None else [f"its descriptors lie {distance:.1f}× as far from the training corals as "
+                                       "they lie from each other"]
+    return [warning("unfamiliar", f"σ widened ×{widening['volume']:.1f} (volume) and ×{widening['surface_area']:.1f} "
+                                  f"(area) because the input is unlike the training set"
+                                  + (": " + "; ".join(why) if why else ""))]
+
+
 def result_warnings(recipe: InputRecipe, scene: Scene, cloud: PointCloud, prediction: Prediction,
                     calibrated: bool) -> list[WarningEntry]:
     """Doubts about a measurement once made: the cloud and scene against the recipe, the
-    cloud's outliers, descriptors beyond the training range, an uncalibrated σ."""
+    cloud's outliers, descriptors beyond the training range, a widened or uncalibrated σ."""
     found = []
     differences = recipe.cloud_differences(cloud)
     if differences and differences[0].startswith("extractor:"):
@@ -126,6 +142,7 @@ def result_warnings(recipe: InputRecipe, scene: Scene, cloud: PointCloud, predic
                                                 + "; ".join(differences)))
     found += cloud_warnings(cloud)
     found += descriptor_warnings(prediction.descriptors_out_of_range, prediction.n_descriptors)
+    found += novelty_warnings(prediction)
     if not calibrated:
         found.append(warning("sigma_uncalibrated", "the checkpoint has no σ calibration: σ is the network's own"))
     return found

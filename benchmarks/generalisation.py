@@ -1,0 +1,105 @@
+"""One table of how models (and geometric baselines) hold up by source and capture.
+
+Rows are evaluation sets, each a dataset folder (its name is the row's, or ``NAME=DIR``;
+``DIR:SPLIT`` picks a split, default all); columns are, per model or baseline, volume and
+area MAPE (median) and the share of truths inside μ ± 1.645σ. Every set must be extracted as
+the models' recipes say (``benchmarks/trust_sets.sh`` builds the shipped model's).
+
+    python benchmarks/generalisation.py --out /work/data/generalisation \\
+        --model shipped=src/coralmeter/weights/default.pt widened=/work/data/widened.pt \\
+        --baseline convex_hull tsdf \\
+        --sets /work/data/test1250 /work/data/test_ring8 /work/data/test_section80 \\
+               /work/data/test_sphere /work/data/inf_eval /work/data/scans
+
+Predictions are kept as ``OUT/<column>/<set>/predictions.csv`` and reused by a rerun (delete
+one to redo it); ``--by-form`` adds one row per growth form of each set.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+from coralmeter.evaluate.predictions import predict_split, write_predictions
+from coralmeter.inference import load_model
+from coralmeter.inputs import TARGETS, Z_90
+
+
+def _parse(item: str) -> tuple[str, Path, str]:
+    name, _, rest = item.rpartition("=") if "=" in item else ("", "", item)
+    root, _, split = rest.partition(":")
+    return name or Path(root).name, Path(root), split or "all"
+
+
+def _rows(path: Path) -> list[dict]:
+    with path.open() as handle:
+        return [{k: (float(v) if k not in ("id", "morphology", "warnings") and v not in ("", None) else v)
+                 for k, v in row.items()} for row in csv.DictReader(handle)]
+
+
+def _summary(rows: list[dict], target: str) -> tuple[float, float, float]:
+    errors = np.array([100 * r[f"{target}_rel_error"] for r in rows])
+    std = np.array([r[f"{target}_std"] if isinstance(r[f"{target}_std"], float) else math.nan for r in rows])
+    pred, truth = np.array([r[f"{target}_pred"] for r in rows]), np.array([r[target] for r in rows])
+    covered = float(np.mean(np.abs(pred - truth) <= Z_90 * std)) if np.all(np.isfinite(std)) else math.nan
+    return float(errors.mean()), float(np.median(errors)), covered
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--sets", nargs="+", required=True, help="evaluation datasets: DIR, NAME=DIR or DIR:SPLIT")
+    parser.add_argument("--model", nargs="*", default=[], help="checkpoints: PATH or LABEL=PATH")
+    parser.add_argument("--baseline", nargs="*", default=[], help="geometric baselines by name (coralmeter baseline)")
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--by-form", action="store_true", help="one more row per growth form of each set")
+    args = parser.parse_args()
+
+    columns: list[tuple[str, object]] = []
+    for item in args.model:
+        label, _, path = item.rpartition("=") if "=" in item else (Path(item).stem, "", item)
+        columns.append((label, Path(path)))
+    columns += [(name, name) for name in args.baseline]
+    results: dict[str, dict[str, list[dict]]] = {}
+    for label, what in columns:
+        model = load_model(what) if isinstance(what, Path) else None
+        for item in args.sets:
+            name, root, split = _parse(item)
+            path = args.out / label / name / "predictions.csv"
+            if not path.is_file():
+                if model is not None:
+                    rows = predict_split(model, root, split, progress=True)
+                else:
+                    from coralmeter.baselines import baseline_split
+
+                    rows = baseline_split(root, split, what, {}, progress=True)
+                path.parent.mkdir(parents=True, exist_ok=True)
+                write_predictions(path, rows)
+            results.setdefault(name, {})[label] = _rows(path)
+
+    header = "| set | n | " + " | ".join(f"{label} volume MAPE (median) · cov90 | {label} area MAPE (median) · cov90"
+                                         for label, _ in columns) + " |"
+    print(header)
+    print("|" + "---|" * (2 + 2 * len(columns)))
+    for name, by_column in results.items():
+        groups = {name: None}
+        if args.by_form:
+            forms = sorted({r["morphology"] for r in next(iter(by_column.values()))})
+            groups.update({f"{name} · {form}": form for form in forms})
+        for row_name, form in groups.items():
+            cells, n = [], 0
+            for label, _ in columns:
+                rows = [r for r in by_column[label] if form is None or r["morphology"] == form]
+                n = len(rows)
+                for target in TARGETS:
+                    mape, median, covered = _summary(rows, target)
+                    cov = "–" if math.isnan(covered) else f"{covered:.2f}"
+                    cells.append(f"{mape:.1f} ({median:.1f}) · {cov}")
+            print(f"| {row_name} | {n} | " + " | ".join(cells) + " |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,61 @@
+#!/usr/bin/env bash
+# Build the datasets that calibrate and check σ on inputs unlike the training set.
+#
+#   bash benchmarks/trust_sets.sh DATA_DIR
+#
+# Needs DATA_DIR/train1250 and DATA_DIR/test1250 (benchmarks/shipped_test_split.sh) and, for
+# the Infinigen sets, DATA_DIR/infinigen_eval (benchmarks/infinigen.py --seed 100) and
+# DATA_DIR/inf_cal (`coralmeter generate --generator infinigen --seed 0`, factory seeds ≥ 10 000).
+# Every set shares meshes with its source (links) and is rendered and extracted as the
+# shipped model's training set was (512x384, no RGB, depth with the noise model), with the
+# capture named in the set's folder:
+#
+#   calibration (fit):   ref_train (15 train corals a form: the reference descriptors)
+#                        val_ring (the validation split), val_sphere, val_section80, val_ring8
+#                        (10 validation corals a form)
+#                        inf_cal (Infinigen, factory seeds ≥ 10 000)
+#   evaluation (check):  test1250 (ring, as trained), test_sphere, test_section80, test_ring8
+#                        (10 test corals a form),
+#                        inf_eval (Infinigen, factory seed 100), scans (the real scans)
+#
+# Every step resumes: run it again after an interruption.
+set -euo pipefail
+data=${1:?give a data folder, e.g. /work/data}
+read -ra coralmeter <<< "${CORALMETER:-coralmeter}"
+python=${PYTHON:-python}
+workers=${WORKERS:-1}
+here=$(cd "$(dirname "$0")" && pwd)
+as_trained=(--width 512 --height 384 --no-rgb)
+
+build() {  # build NAME SOURCE SPLIT PER_FORM [render options...]
+    local name=$1 source=$2 split=$3 per_form=$4
+    shift 4
+    "$python" "$here/subset_dataset.py" "$data/$source" "$data/$name" --splits "$split" --per-form "$per_form"
+    "${coralmeter[@]}" render --dataset "$data/$name" "${as_trained[@]}" "$@" --workers "$workers"
+    "${coralmeter[@]}" extract --dataset "$data/$name" --extractor depth --noise --workers "$workers"
+}
+
+build val_ring train1250 val 1000
+build ref_train train1250 train 15
+build val_ring8 train1250 val 10 --views 8
+build val_section80 train1250 val 10 --layout section80
+build val_sphere train1250 val 10 --layout sphere
+build test_ring8 test1250 test 10 --views 8
+build test_section80 test1250 test 10 --layout section80
+build test_sphere test1250 test 10 --layout sphere
+
+if [ -d "$data/infinigen_eval" ]; then
+    shopt -s nullglob
+    meshes=("$data"/infinigen_eval/*.ply)
+    if [ ! -f "$data/inf_eval/corals.csv" ] && [ ${#meshes[@]} -gt 0 ]; then
+        "${coralmeter[@]}" import-mesh "${meshes[@]}" --dataset "$data/inf_eval"
+    fi
+    if [ -d "$data/inf_eval" ]; then
+        "${coralmeter[@]}" render --dataset "$data/inf_eval" "${as_trained[@]}" --workers "$workers"
+        "${coralmeter[@]}" extract --dataset "$data/inf_eval" --extractor depth --noise --workers "$workers"
+    fi
+fi
+if [ -f "$data/inf_cal/corals.csv" ]; then
+    "${coralmeter[@]}" render --dataset "$data/inf_cal" "${as_trained[@]}" --workers "$workers"
+    "${coralmeter[@]}" extract --dataset "$data/inf_cal" --extractor depth --noise --workers "$workers"
+fi

@@ -1,0 +1,138 @@
+"""``coralmeter calibrate``: fit a model's σ widening for inputs unlike its training set.
+
+A reference set (training corals, as the model was trained on them) fixes what "like the
+training set" means; calibration sets held out from training — the validation split, and
+captures or sources unlike it (fewer views, other layouts, other generators) — fix how much σ
+must grow with the distance from it (:mod:`coralmeter.novelty`). The result is a copy of the
+model file with the widening in its record; ``predict`` and ``evaluate`` then apply it.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from coralmeter.errors import CoralmeterError
+from coralmeter.extract.base import PointCloud
+from coralmeter.inference import LoadedModel, export_weights, load_model, predict_cloud, standardised_descriptors
+from coralmeter.inputs import TARGETS
+from coralmeter.io.dataset import Dataset
+from coralmeter.io.scene import load_scene
+from coralmeter.models.descriptors import DescriptorCache, model_descriptors
+from coralmeter.novelty import K_NEIGHBOURS, CalibrationRow, Novelty, coverage, fit_widening
+
+log = logging.getLogger(__name__)
+
+
+def _corals(model: LoadedModel, dataset_root: Path, split: str):
+    """(record, cloud, scene, cache) of each coral of a split that has the model's clouds."""
+    dataset = Dataset(dataset_root).require()
+    extractor = model.recipe.extractor
+    for record in dataset.records(split):
+        path = dataset.points_path(record.id, extractor)
+        if not path.is_file():
+            continue
+        cloud = PointCloud.load(path)
+        model.recipe.check_cloud(cloud, str(path))
+        yield record, cloud, load_scene(dataset.scene_dir(record.id)), \
+            DescriptorCache(dataset.descriptors_path(record.id, extractor))
+
+
+def reference_set(model: LoadedModel, dataset_root: str | Path, split: str = "train",
+                  progress: bool = False) -> Novelty:
+    """The (unfitted) novelty measure over a dataset split's standardised descriptors."""
+    from tqdm.auto import tqdm
+
+    if not model.network.n_descriptors:
+        raise CoralmeterError(f"{model.source} reads no descriptors: its σ cannot be widened by distance to the "
+                              "training set (train with the descriptors on)")
+    standard, views = [], []
+    for _, cloud, scene, cache in tqdm(list(_corals(model, Path(dataset_root), split)), desc="reference",
+                                       disable=not progress, unit="coral"):
+        standard.append(standardised_descriptors(model, model_descriptors(model.settings, cloud, scene, cache)))
+        views.append(len(scene.frames))
+    if len(standard) <= K_NEIGHBOURS:
+        raise CoralmeterError(f"{dataset_root} has {len(standard)} {split} corals with {model.recipe.extractor} "
+                              f"clouds: a reference set needs more than {K_NEIGHBOURS} (hundreds are better; extract "
+                              "the split first)")
+    return Novelty.from_reference(np.stack(standard), trained_views=int(np.median(views)))
+
+
+def calibration_rows(model: LoadedModel, novelty: Novelty, dataset_root: str | Path, split: str = "all",
+                     source: str | None = None, progress: bool = False) -> list[CalibrationRow]:
+    """Each coral's truth, μ, network σ and novelty features."""
+    from tqdm.auto import tqdm
+
+    source = source or Path(dataset_root).name
+    rows = []
+    for record, cloud, scene, cache in tqdm(list(_corals(model, Path(dataset_root), split)), desc=source,
+                                            disable=not progress, unit="coral"):
+        prediction = predict_cloud(model, cloud, calibrated=False, scene=scene, cache=cache)
+        standard = standardised_descriptors(model, model_descriptors(model.settings, cloud, scene, cache))
+        rows.append(CalibrationRow(source=source, truth={t: float(getattr(record, t)) for t in TARGETS},
+                                   mean={t: float(getattr(prediction, t)) for t in TARGETS},
+                                   network_std=dict(prediction.network_std),
+                                   features=novelty.features(standard, len(scene.frames))))
+    if not rows:
+        raise CoralmeterError(f"no {split} corals of {dataset_root} have {model.recipe.extractor} clouds: "
+                              "run 'coralmeter extract' for them first")
+    return rows
+
+
+def fit_novelty(novelty: Novelty, rows: Sequence[CalibrationRow], before: dict[str, float]) -> dict[str, Any]:
+    """Fit the widening of every target into ``novelty``; return coverage per source before and after.
+
+    Args:
+        before: the model's σ calibration factors until now (for the "before" coverage).
+    """
+    for target in TARGETS:
+        c, w, _ = fit_widening(rows, target)
+        novelty.scale[target], novelty.weights[target] = c, w
+    report: dict[str, Any] = {}
+    for source in dict.fromkeys(r.source for r in rows):
+        part = [r for r in rows if r.source == source]
+        report[source] = {"n": len(part), **{
+            target: {"coverage_before": coverage(part, target, None, before[target]),
+                     "coverage_after": coverage(part, target, novelty),
+                     "mape": 100 * float(np.mean([abs(r.mean[target] - r.truth[target]) / r.truth[target] for r in part])),
+                     "mean_features": np.stack([r.features for r in part]).mean(axis=0).round(4).tolist()}
+            for target in TARGETS}}
+    return report
+
+
+def calibrate(checkpoint: str | Path | None, reference: str | Path, fit: Sequence[str | Path], out: str | Path,
+              reference_split: str = "train", fit_split: str = "all", progress: bool = True) -> dict[str, Any]:
+    """Fit the σ widening of a model and write the widened model to ``out``.
+
+    Args:
+        checkpoint: the model (default: the shipped one).
+        reference: a dataset of the model's training corals, extracted as trained.
+        fit: calibration datasets held out from training (each one source).
+        out: the model file to write (``.pt``).
+        reference_split: which of the reference dataset's corals.
+        fit_split: which corals of each calibration dataset.
+
+    Returns:
+        Per calibration source: corals, and per target the 90 % coverage before and after, MAPE
+        and the mean novelty features.
+    """
+    out = Path(out)
+    if out.suffix != ".pt":
+        raise CoralmeterError(f"--out {out}: give a .pt file name for the calibrated model")
+    if not fit:
+        raise CoralmeterError("give at least one calibration dataset (--fit DIR ...), held out from training")
+    model = load_model(checkpoint)
+    novelty = reference_set(model, reference, reference_split, progress=progress)
+    rows: list[CalibrationRow] = []
+    for root in fit:
+        rows += calibration_rows(model, novelty, root, fit_split, progress=progress)
+    report = fit_novelty(novelty, rows, model.calibration)
+    novelty.fitted_on = {"reference": f"{reference} ({reference_split}, {len(novelty.reference)} corals)",
+                         "sources": report}
+    model.novelty = novelty
+    model.calibration, model.calibrated = dict(novelty.scale), True
+    export_weights(model, out)
+    return report

@@ -1,0 +1,180 @@
+"""How unlike the training set an input is, and the wider σ that follows from it.
+
+The network's σ (and the validation temperature that scales it) is honest only for inputs
+like its validation split. A colony of a shape the generator never makes, or a capture with
+fewer or other views, gets a σ that is too small. :class:`Novelty` measures two things a
+prediction can be unlike the training set in:
+
+* ``descriptors``: the distance of the cloud's standardised descriptors (the same numbers
+  the heads read) to their :data:`K_NEIGHBOURS` nearest training corals, relative to the
+  typical such distance among the training corals themselves, minus one (0 for a typical
+  training coral, clipped at 0);
+* ``views``: ``log(trained views / views)`` when the capture has fewer views than the
+  training scenes (0 otherwise).
+
+The relative σ then becomes ``sqrt((c·s)² + Σ_j (w_j·f_j)²)`` per target, where ``s`` is the
+network's own relative σ (its variance plus the spread of the passes, over μ), ``f_j`` the
+features and ``c``, ``w_j ≥ 0`` fitted by :func:`fit_widening` on calibration sets that are
+held out from training: the validation split and captures or sources unlike it
+(``coralmeter calibrate``). Each calibration source weighs the same in the fit, and a last
+common factor makes μ ± 1.645σ hold 90 % of the calibration truths.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+from scipy import optimize
+from scipy.spatial import cKDTree
+
+from coralmeter.errors import CoralmeterError
+from coralmeter.inputs import TARGETS, Z_90
+
+VERSION = 1
+FEATURES = ("descriptors", "views")
+"""The novelty features, in the order of :attr:`Novelty.weights`."""
+K_NEIGHBOURS = 5
+STANDARD_CLIP = 10.0
+"""Standardised descriptors are clipped to ± this many training σ before distances are taken."""
+WIDENED_WARNING = 1.5
+"""σ widened by more than this factor raises the ``unfamiliar`` warning."""
+
+
+@dataclass
+class Novelty:
+    """A model's reference set and its fitted σ widening.
+
+    Attributes:
+        reference: (N, D) standardised descriptors of training corals.
+        typical: median distance of a reference coral to its nearest reference corals.
+        trained_views: views of the training scenes.
+        scale: per target, ``c``: the factor on the network's relative σ.
+        weights: per target, one ``w_j`` per :data:`FEATURES`.
+        fitted_on: what the widening was fitted on (sources, counts, coverage).
+    """
+
+    reference: np.ndarray
+    typical: float
+    trained_views: int
+    scale: dict[str, float] = field(default_factory=lambda: {t: 1.0 for t in TARGETS})
+    weights: dict[str, list[float]] = field(default_factory=lambda: {t: [0.0] * len(FEATURES) for t in TARGETS})
+    fitted_on: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.reference = np.asarray(self.reference, dtype=np.float32)
+        self._tree = cKDTree(self.reference)
+
+    @classmethod
+    def from_reference(cls, standardised: np.ndarray, trained_views: int) -> Novelty:
+        """A novelty measure (not yet fitted) over these standardised training descriptors."""
+        standardised = np.clip(np.asarray(standardised, dtype=np.float32), -STANDARD_CLIP, STANDARD_CLIP)
+        if len(standardised) <= K_NEIGHBOURS:
+            raise CoralmeterError(f"a reference set needs more than {K_NEIGHBOURS} corals, got {len(standardised)}")
+        distances, _ = cKDTree(standardised).query(standardised, k=K_NEIGHBOURS + 1)
+        typical = float(np.median(distances[:, 1:].mean(axis=1)))
+        return cls(reference=standardised, typical=max(typical, 1e-6), trained_views=int(trained_views))
+
+    def descriptor_distance(self, standardised: np.ndarray) -> float:
+        """Mean distance to the nearest reference corals, in units of :attr:`typical`."""
+        query = np.clip(np.asarray(standardised, dtype=np.float32), -STANDARD_CLIP, STANDARD_CLIP)
+        distances, _ = self._tree.query(query, k=K_NEIGHBOURS)
+        return float(np.mean(distances) / self.typical)
+
+    def features(self, standardised: np.ndarray | None, views: int) -> np.ndarray:
+        """The :data:`FEATURES` of one input (descriptors None: that feature is 0)."""
+        distance = 0.0 if standardised is None else max(0.0, self.descriptor_distance(standardised) - 1.0)
+        few = max(0.0, math.log(self.trained_views / max(int(views), 1)))
+        return np.array([distance, few])
+
+    def relative_std(self, target: str, network_relative: float, features: np.ndarray) -> float:
+        """The widened relative σ (σ / μ) of one target."""
+        weights = np.asarray(self.weights[target], dtype=float)
+        return float(math.sqrt((self.scale[target] * network_relative) ** 2 + float(np.sum((weights * features) ** 2))))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"version": VERSION, "features": list(FEATURES), "reference": self.reference.tolist(),
+                "typical": self.typical, "trained_views": self.trained_views, "scale": dict(self.scale),
+                "weights": {t: list(map(float, w)) for t, w in self.weights.items()}, "fitted_on": dict(self.fitted_on)}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Novelty | None:
+        """The record's novelty, or None when it was written for other features (then σ is not widened)."""
+        if data.get("version") != VERSION or list(data.get("features", ())) != list(FEATURES):
+            return None
+        return cls(reference=np.asarray(data["reference"], dtype=np.float32), typical=float(data["typical"]),
+                   trained_views=int(data["trained_views"]), scale={t: float(v) for t, v in data["scale"].items()},
+                   weights={t: [float(x) for x in w] for t, w in data["weights"].items()},
+                   fitted_on=dict(data.get("fitted_on", {})))
+
+
+@dataclass
+class CalibrationRow:
+    """One held-out coral for the fit: truth, μ, the network's σ and the novelty features."""
+
+    source: str
+    truth: dict[str, float]
+    mean: dict[str, float]
+    network_std: dict[str, float]
+    features: np.ndarray
+
+
+def _source_weights(sources: Sequence[str]) -> np.ndarray:
+    """Weights that give every source the same total (summing to 1)."""
+    names, counts = np.unique(np.asarray(sources), return_counts=True)
+    per = dict(zip(names, 1.0 / (counts * len(names))))
+    return np.array([per[s] for s in sources])
+
+
+def fit_widening(rows: Sequence[CalibrationRow], target: str) -> tuple[float, list[float], float]:
+    """Fit ``c`` and ``w`` of one target by a source-weighted Gaussian likelihood of the relative
+    errors, then scale both so that μ ± 1.645σ holds 90 % (source-weighted) of the truths.
+
+    A feature that is 0 on every calibration coral cannot be fitted: its weight stays 0.
+
+    Returns:
+        (c, w, the final common factor).
+    """
+    if len(rows) < 5:
+        raise CoralmeterError(f"fitting the σ widening needs at least 5 calibration corals, got {len(rows)}: "
+                              "give more held-out corals (--fit)")
+    error = np.array([(r.mean[target] - r.truth[target]) / r.mean[target] for r in rows])
+    relative = np.array([r.network_std[target] / r.mean[target] for r in rows])
+    features = np.stack([r.features for r in rows])
+    weight = _source_weights([r.source for r in rows])
+
+    def variance(theta: np.ndarray) -> np.ndarray:
+        c, w = np.exp(theta[0]), np.exp(theta[1:])
+        return (c * relative) ** 2 + ((features * w) ** 2).sum(axis=1) + 1e-8
+
+    def loss(theta: np.ndarray) -> float:
+        v = variance(theta)
+        return float(np.sum(weight * (0.5 * np.log(v) + 0.5 * error**2 / v)))
+
+    start = np.array([0.0] + [math.log(0.05)] * features.shape[1])
+    best = optimize.minimize(loss, start, method="L-BFGS-B", bounds=[(-5, 5)] + [(-12, 3)] * features.shape[1])
+    theta = best.x
+    z = np.abs(error) / np.sqrt(variance(theta))
+    order = np.argsort(z)
+    cumulative = np.cumsum(weight[order])
+    factor = float(z[order][np.searchsorted(cumulative, 0.9 * cumulative[-1])] / Z_90)
+    factor = max(factor, 1e-3)
+    c = float(np.exp(theta[0]) * factor)
+    seen = np.any(features > 0, axis=0)
+    w = [float(x) * factor if known else 0.0 for x, known in zip(np.exp(theta[1:]), seen)]
+    return c, [x if x > 1e-4 else 0.0 for x in w], factor
+
+
+def coverage(rows: Sequence[CalibrationRow], target: str, novelty: Novelty | None,
+             fallback_scale: float = 1.0) -> float:
+    """Share of rows whose truth lies in μ ± 1.645σ (σ widened by ``novelty``, or the network's σ
+    times ``fallback_scale``)."""
+    inside = []
+    for r in rows:
+        relative = r.network_std[target] / r.mean[target]
+        std = (novelty.relative_std(target, relative, r.features) if novelty is not None
+               else fallback_scale * relative) * r.mean[target]
+        inside.append(abs(r.mean[target] - r.truth[target]) <= Z_90 * std)
+    return float(np.mean(inside)) if inside else float("nan")

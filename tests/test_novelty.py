@@ -1,0 +1,131 @@
+"""σ widening for inputs unlike the training set (coralmeter.novelty, coralmeter calibrate)."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from coralmeter.errors import CoralmeterError
+from coralmeter.extract.base import PointCloud
+from coralmeter.inference import LoadedModel, export_weights, load_model, predict_cloud, standardised_descriptors
+from coralmeter.models.descriptors import model_descriptors
+from coralmeter.models.regressor import build_regressor
+from coralmeter.models.settings import ModelSettings
+from coralmeter.novelty import CalibrationRow, Novelty, coverage, fit_widening
+from coralmeter.recipe import InputRecipe
+
+SETTINGS = ModelSettings(k=4, channels=(8, 8), embedding=16, hidden=(8,), dropout=0.0, descriptors=True)
+RECIPE = InputRecipe(extractor="depth", extractor_options={"noise": True, "selection": "all"}, n_points=64,
+                     descriptors={"global": 1})
+
+
+def _reference(n=200, dim=6, seed=0):
+    return np.random.default_rng(seed).normal(size=(n, dim))
+
+
+def test_a_training_like_input_has_no_novelty_and_a_far_one_has_much():
+    novelty = Novelty.from_reference(_reference(), trained_views=30)
+    inside = novelty.features(np.zeros(6), views=30)
+    far = novelty.features(np.full(6, 6.0), views=30)
+    assert inside[0] == 0.0 and inside[1] == 0.0
+    assert far[0] > 5 and novelty.descriptor_distance(np.full(6, 6.0)) > novelty.descriptor_distance(np.zeros(6))
+    assert novelty.features(np.zeros(6), views=8)[1] == pytest.approx(math.log(30 / 8))
+    assert novelty.features(np.zeros(6), views=60)[1] == 0.0
+
+
+def test_a_reference_set_too_small_is_refused():
+    with pytest.raises(CoralmeterError, match="reference set"):
+        Novelty.from_reference(_reference(n=5), trained_views=30)
+
+
+def _rows(rng, source, n, feature, spread):
+    """Relative errors ~ N(0, sqrt(0.1² + (spread·feature)²)) around μ = 1."""
+    rows = []
+    for _ in range(n):
+        f = np.array([feature * rng.uniform(0.5, 1.5), 0.0])
+        sd = math.sqrt(0.1**2 + (spread * f[0]) ** 2)
+        mean = 1.0
+        truth = mean * (1 - rng.normal(0, sd))
+        rows.append(CalibrationRow(source=source, truth={"volume": truth, "surface_area": truth},
+                                   mean={"volume": mean, "surface_area": mean},
+                                   network_std={"volume": 0.05, "surface_area": 0.05}, features=f))
+    return rows
+
+
+def test_the_fit_widens_sigma_where_inputs_are_unlike_and_keeps_it_where_they_are_not():
+    rng = np.random.default_rng(1)
+    like, unlike = _rows(rng, "val", 400, 0.0, 0.0), _rows(rng, "other", 100, 2.0, 0.25)
+    c, w, _ = fit_widening(like + unlike, "volume")
+    assert c == pytest.approx(2.0, rel=0.25)  # the network's 0.05 against the true 0.1
+    assert w[0] == pytest.approx(0.25, rel=0.35) and w[1] == 0.0
+    novelty = Novelty.from_reference(_reference(), trained_views=30)
+    novelty.scale["volume"], novelty.weights["volume"] = c, w
+    # with the validation temperature alone (here 2.0), the unlike corals are mostly outside their intervals
+    assert coverage(unlike, "volume", None, 2.0) < 0.6
+    for rows in (like, unlike):
+        assert 0.83 <= coverage(rows, "volume", novelty) <= 0.97
+
+
+def test_too_few_calibration_corals_are_refused():
+    rows = _rows(np.random.default_rng(0), "val", 3, 0.0, 0.0)
+    with pytest.raises(CoralmeterError, match="at least 5"):
+        fit_widening(rows, "volume")
+
+
+def _model() -> LoadedModel:
+    torch.manual_seed(0)
+    network = build_regressor(SETTINGS)
+    network.set_target_prior(volume=0.05, surface_area=2.0)
+    network.eval()
+    return LoadedModel(network=network, settings=SETTINGS, recipe=RECIPE,
+                       calibration={"volume": 0.7, "surface_area": 1.3}, calibrated=True)
+
+
+def _cloud(seed=0, stretch=1.0) -> PointCloud:
+    rng = np.random.default_rng(seed)
+    points = rng.normal(size=(500, 3)) * np.array([1.0, 1.0, stretch])
+    return PointCloud(points=points, confidence=rng.uniform(0.2, 1, 500), centre=np.zeros(3), scale=6.0,
+                      meta={"extractor": "depth", "settings": {"noise": True, "selection": "all"}})
+
+
+def _widened(model: LoadedModel) -> LoadedModel:
+    reference = np.stack([standardised_descriptors(model, model_descriptors(SETTINGS, _cloud(seed)))
+                          for seed in range(12)])
+    model.novelty = Novelty.from_reference(reference, trained_views=30)
+    model.novelty.scale = {"volume": 0.7, "surface_area": 1.3}
+    model.novelty.weights = {"volume": [0.3, 0.2], "surface_area": [0.1, 0.4]}
+    return model
+
+
+def test_predict_widens_sigma_with_the_distance_and_not_the_mean(tmp_path):
+    plain, model = _model(), _widened(_model())
+    like, unlike = _cloud(seed=99), _cloud(seed=99, stretch=0.05)
+    for cloud in (like, unlike):
+        before, after = predict_cloud(plain, cloud), predict_cloud(model, cloud)
+        assert after.volume == before.volume and after.surface_area == before.surface_area
+        assert after.volume_std >= before.volume_std * (1 - 1e-9)
+    far = predict_cloud(model, unlike)
+    assert far.novelty["descriptor_distance"] > 2 and far.novelty["widening"]["volume"] > 1.5
+    assert far.volume_std / far.volume == pytest.approx(
+        model.novelty.relative_std("volume", far.network_std["volume"] / far.volume,
+                                   model.novelty.features(standardised_descriptors(
+                                       model, model_descriptors(SETTINGS, unlike)), 30)))
+    # the uncalibrated σ is the network's own, never widened
+    raw = predict_cloud(model, unlike, calibrated=False)
+    assert raw.novelty is None and raw.volume_std == pytest.approx(far.network_std["volume"])
+
+    export_weights(model, tmp_path / "widened.pt")
+    loaded = load_model(tmp_path / "widened.pt")
+    assert loaded.novelty is not None and loaded.novelty.weights == model.novelty.weights
+    assert predict_cloud(loaded, unlike) == far
+
+
+def test_a_widening_of_another_version_is_ignored_with_a_warning(tmp_path, caplog):
+    model = _widened(_model())
+    export_weights(model, tmp_path / "widened.pt")
+    data = torch.load(tmp_path / "widened.pt", weights_only=False)
+    data["novelty"]["version"] = 999
+    torch.save(data, tmp_path / "future.pt")
+    loaded = load_model(tmp_path / "future.pt")
+    assert loaded.novelty is None and "another version" in caplog.text
