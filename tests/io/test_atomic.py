@@ -37,3 +37,24 @@ def test_written_files_follow_the_umask(tmp_path):
         os.umask(old)
     assert stat.S_IMODE((tmp_path / "x.json").stat().st_mode) == 0o644
     assert stat.S_IMODE((tmp_path / "d").stat().st_mode) == 0o755
+
+
+def test_a_killed_writer_not_yet_reaped_counts_as_dead():
+    import subprocess
+    import sys
+    import time
+
+    from coralmeter.io.atomic import _alive
+
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    try:
+        for _ in range(200):  # until it has exited, unreaped (a zombie)
+            if not _alive(child.pid):
+                break
+            time.sleep(0.05)
+        assert not _alive(child.pid)
+    finally:
+        child.wait()
+    import os
+
+    assert _alive(os.getpid())

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,7 +14,7 @@ from coralmeter.errors import CoralmeterError
 from coralmeter.io.dataset import CoralRecord, Dataset
 from coralmeter.io.scene import load_scene
 from coralmeter.recipe import capture_kind
-from coralmeter.reconstruct.dataset import REFUSED_FILE, reconstruct_dataset
+from coralmeter.reconstruct.dataset import REFUSED_FILE, SCRATCH_PREFIX, reconstruct_dataset
 from coralmeter.reconstruct.pipeline import ReconstructOptions
 from coralmeter.render import RenderConfig, render_dataset
 from shapes import lobed_blob
@@ -66,6 +69,38 @@ def test_refused_corals_are_recorded_and_not_retried(rendered, tmp_path):
     assert set(refused) == {"c000", "c001"} and all("structure from motion" in reason for reason in refused.values())
     assert Dataset(out).records() == []
     assert reconstruct_dataset(rendered.root, out, sfm_share=1.0, progress=False)["refused_before"] == 2
+
+
+def test_scratch_stays_in_the_dataset_and_a_killed_runs_is_removed_by_the_next(rendered, tmp_path, monkeypatch):
+    # Photos and SfM files once went to the system's temporary folder, where a killed run left them for good.
+    from coralmeter.reconstruct import photos, pipeline
+
+    written = []
+    export, sfm = photos.export_photos, pipeline.run_sfm
+    monkeypatch.setattr(photos, "export_photos", lambda scene, folder: written.append(folder) or export(scene, folder))
+    monkeypatch.setattr(pipeline, "run_sfm", lambda *a, **k: written.append(a[3]) or sfm(*a, **k))
+    out = tmp_path / "photos"
+    reconstruct_dataset(rendered.root, out, ReconstructOptions(stereo="fast"), sfm_share=0.0, limit=1, progress=False)
+    dead = _dead_pid()
+    # What SIGKILL leaves: the scratch of a coral whose scene was written, and of one that was not.
+    left = [out / "corals" / coral_id / f"{SCRATCH_PREFIX}{dead}.x" / "photos" for coral_id in ("c000", "c001")]
+    for folder in left:
+        folder.mkdir(parents=True)
+        (folder / "000.jpg").write_bytes(b"half a photo")
+    # c000 is skipped; c001 runs structure from motion and is refused.
+    counts = reconstruct_dataset(rendered.root, out, ReconstructOptions(stereo="fast", sfm=_impossible_sfm()),
+                                 sfm_share=1.0, progress=False)
+    assert counts["skipped"] == 1 and counts["refused"] == 1
+    assert len(written) == 3 and all(out in Path(folder).parents for folder in written), written
+    assert [str(p) for p in out.rglob(".*")] == []
+    assert (out / "corals" / "c000" / "scene" / "transforms.json").is_file()
+    assert not (out / "corals" / "c001").exists()
+
+
+def _dead_pid() -> int:
+    """The id of a process that has exited."""
+    return int(subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                              text=True, check=True).stdout)
 
 
 def _impossible_sfm():

@@ -81,13 +81,18 @@ def _clear_stale(folder: Path, prefix: str) -> None:
 
 
 def _alive(pid: int) -> bool:
+    """Whether a process still runs (a killed one that is not yet reaped, a zombie, does not)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
     except PermissionError:
         return True
-    return True
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return True
+    return state not in ("Z", "X")
 
 
 def _umask() -> int:

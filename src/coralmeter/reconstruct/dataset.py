@@ -6,22 +6,28 @@ cameras (``--cameras``: the render's transforms.json); a share runs full structu
 motion, so a model trained on the set sees pose errors too. Masks and depth always come from
 the photo path's own code. The output is a dataset folder of its own (same ids and ground
 truth), resumable: corals with a scene are skipped, refused ones are listed in
-``refused.json`` and not retried.
+``refused.json`` and not retried. Each coral's photos and SfM files go to a scratch folder
+``corals/<id>/.reconstruct.<pid>.…`` beside its scene, never to the system's temporary folder:
+one that a killed run left (SIGKILL skips every cleanup) is removed by the next run that
+completes.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
+import os
+import shutil
 import tempfile
 from dataclasses import asdict, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 
 from coralmeter.errors import CoralmeterError
-from coralmeter.io.atomic import write_json
+from coralmeter.io.atomic import _clear_stale, write_json
 from coralmeter.io.dataset import Dataset
 from coralmeter.parallel import run_tasks
 from coralmeter.reconstruct.pipeline import ReconstructOptions, reconstruct
@@ -29,6 +35,34 @@ from coralmeter.reconstruct.pipeline import ReconstructOptions, reconstruct
 logger = logging.getLogger(__name__)
 
 REFUSED_FILE = "refused.json"
+SCRATCH_PREFIX = ".reconstruct."
+"""Scratch folders are ``{SCRATCH_PREFIX}{pid}.…`` in the coral's folder (``coralmeter.io.atomic``'s naming)."""
+
+
+@contextlib.contextmanager
+def _scratch(coral_dir: Path) -> Iterator[Path]:
+    """A scratch folder of this process in ``coral_dir``, removed afterwards (``coral_dir`` too, if left empty)."""
+    coral_dir.mkdir(parents=True, exist_ok=True)
+    path = Path(tempfile.mkdtemp(prefix=f"{SCRATCH_PREFIX}{os.getpid()}.", dir=coral_dir))
+    try:
+        yield path
+    finally:
+        shutil.rmtree(path, ignore_errors=True)
+        with contextlib.suppress(OSError):
+            coral_dir.rmdir()
+
+
+def _clear_scratch(coral_dir: Path) -> None:
+    """Remove the scratch folders of runs no longer running from ``coral_dir`` (and ``coral_dir``, if left empty).
+
+    Called once the run's own corals are done, for every coral (skipped ones too: a run killed
+    between writing a scene and removing its scratch leaves the scratch of a finished coral).
+    """
+    if not coral_dir.is_dir():
+        return
+    _clear_stale(coral_dir, SCRATCH_PREFIX)
+    with contextlib.suppress(OSError):
+        coral_dir.rmdir()
 
 
 def _reconstruct_task(task: tuple[str, str, ReconstructOptions, bool]) -> dict[str, Any]:
@@ -36,13 +70,13 @@ def _reconstruct_task(task: tuple[str, str, ReconstructOptions, bool]) -> dict[s
     from coralmeter.reconstruct.photos import export_photos
 
     source_scene, out_scene, options, true_cameras = task
-    with tempfile.TemporaryDirectory(prefix="coralmeter-photos-") as scratch:
-        photos = Path(scratch) / "photos"
+    with _scratch(Path(out_scene).parent) as scratch:
+        photos = scratch / "photos"
         export_photos(source_scene, photos)
         if true_cameras:
             options = replace(options, cameras=Path(source_scene) / "transforms.json")
         try:
-            report = reconstruct(photos, out_scene, options)
+            report = reconstruct(photos, out_scene, options, scratch=scratch)
         except CoralmeterError as error:
             return {"scene": out_scene, "refused": str(error)}
     return {"scene": out_scene, "used": report["used"], "photos": report["photos"],
@@ -98,6 +132,8 @@ def reconstruct_dataset(source: str | Path, out: str | Path, options: Reconstruc
     target.write_info({"photos_of": str(source_set.root), "sfm_share": sfm_share, "seed": seed, "split": split,
                        "reconstruct": json.loads(json.dumps(asdict(options), default=str))})
     outcomes = run_tasks(_reconstruct_task, tasks, workers=workers, description="reconstruct", progress=progress)
+    for record in records:
+        _clear_scratch(target.coral_dir(record.id))
     newly_refused = {Path(o["scene"]).parent.name: o["refused"] for o in outcomes if "refused" in o}
     if newly_refused:
         refused.update(newly_refused)

@@ -131,8 +131,14 @@ class Registration:
     seconds: dict[str, float]
 
 
-def register_photos(photos: str | Path, options: ReconstructOptions | None = None) -> Registration:
+def register_photos(photos: str | Path, options: ReconstructOptions | None = None,
+                    scratch: str | Path | None = None) -> Registration:
     """Read a photo folder, make the masks a plain backdrop allows, and find the cameras.
+
+    Args:
+        photos: the photo folder.
+        options: reconstruct settings.
+        scratch: folder for SfM's temporary files (its database and models); None = the system's temporary folder.
 
     Raises:
         CoralmeterError: for a bad folder or options, or photos that do not register.
@@ -150,14 +156,14 @@ def register_photos(photos: str | Path, options: ReconstructOptions | None = Non
     masks, mask_report = _given_or_backdrop_masks(photos_dir, listed, images, options)
     seconds["masks"] = time.perf_counter() - mark
     mark = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix="coralmeter-sfm-") as scratch:
-        result = _cameras(Path(scratch), names, images, intrinsics, masks, options)
+    with tempfile.TemporaryDirectory(prefix="coralmeter-sfm-", dir=scratch) as work:
+        result = _cameras(Path(work), names, images, intrinsics, masks, options)
     seconds["cameras"] = time.perf_counter() - mark
     return Registration(names, images, masks, mask_report, result, seconds)
 
 
 def reconstruct(photos: str | Path, out: str | Path, options: ReconstructOptions | None = None,
-                progress: bool = False) -> dict[str, Any]:
+                progress: bool = False, scratch: str | Path | None = None) -> dict[str, Any]:
     """Turn a folder of photos into a scene folder at ``out`` (written atomically).
 
     Writes ``images/NNN.png`` (the registered photos, scaled and undistorted to the pinhole
@@ -165,6 +171,13 @@ def reconstruct(photos: str | Path, out: str | Path, options: ReconstructOptions
     ``depth/NNN_confidence.npy`` (per-pixel stereo confidence in [0, 1]) and
     ``transforms.json`` with the cameras, ``scale.unit_cm`` when a scale is known, and the
     report under ``"coralmeter_reconstruct"``. Only photos that registered become frames.
+
+    Args:
+        photos: the photo folder.
+        out: the scene folder to write (an existing one is replaced).
+        options: reconstruct settings.
+        progress: show progress bars.
+        scratch: folder for temporary files (SfM's database and models); None = the system's temporary folder.
 
     Returns:
         The report: steps run, photos found and used, registration, masks, stereo, scale, seconds.
@@ -183,7 +196,7 @@ def reconstruct(photos: str | Path, out: str | Path, options: ReconstructOptions
 
     # Stereo has its own bar; this one says which step the long ones (SfM, GrabCut) are at.
     steps = tqdm(total=4, desc="reconstruct: cameras", disable=not progress, unit="step", leave=False)
-    registration = register_photos(photos_dir, options)
+    registration = register_photos(photos_dir, options, scratch)
     steps.update()
     steps.set_description("reconstruct: masks")
     names, images, masks, mask_report, result = (registration.names, registration.images, registration.masks,
