@@ -26,7 +26,7 @@ from coralmeter.io.atomic import atomic_path
 from coralmeter.io.scene import Scene
 from coralmeter.models.descriptors import DescriptorCache, descriptor_groups, model_descriptors
 from coralmeter.models.settings import ModelSettings
-from coralmeter.novelty import Novelty
+from coralmeter.novelty import Novelty, one_sidedness
 from coralmeter.recipe import InputRecipe
 
 log = logging.getLogger(__name__)
@@ -198,9 +198,10 @@ class Prediction:
     """How many of the cloud's descriptors lie beyond the training range (where the model clamps them)."""
     n_descriptors: int = 0
     novelty: dict[str, Any] | None = None
-    """With a σ widening: ``{"descriptor_distance", "views", "widening": {target: factor}}``
-    (the distance in units of a typical training coral's; the scene's views, None without a
-    scene, when the views count as the training scenes'; the factor by which σ was widened)."""
+    """With a σ widening: ``{"descriptor_distance", "views", "one_sided", "widening": {target: factor}}``
+    (the distance in units of a typical training coral's; the scene's views and one-sidedness,
+    None without a scene, when they count as the training scenes'; the factor by which σ was
+    widened)."""
     network_std: dict[str, float] | None = None
     """Per target, the network's σ (its variance plus the passes' spread) before any calibration."""
 
@@ -211,15 +212,16 @@ def standardised_descriptors(model: LoadedModel, descriptors: np.ndarray) -> np.
     return ((torch.as_tensor(descriptors) - network.descriptor_mean) / network.descriptor_std).numpy()
 
 
-def scene_views(scene: Scene | str | Path | None) -> int | None:
-    """Number of views of a scene (None when no scene is given)."""
+def capture_geometry(scene: Scene | str | Path | None, centre: np.ndarray) -> tuple[int | None, float | None]:
+    """(views, one-sidedness about ``centre``) of a scene; (None, None) when no scene is given."""
     if scene is None:
-        return None
+        return None, None
     if not isinstance(scene, Scene):
         from coralmeter.io.scene import load_scene
 
         scene = load_scene(scene)
-    return len(scene.frames)
+    positions = np.array([frame.camera.position for frame in scene.frames])
+    return len(scene.frames), one_sidedness(positions, centre)
 
 
 @torch.no_grad()
@@ -263,9 +265,9 @@ def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: 
         values[f"{target}_std"] = network_std[target] * (model.calibration[target] if calibrated else 1.0)
     novelty = None
     if model.novelty is not None and calibrated:
-        views = scene_views(scene)
+        views, one_sided = capture_geometry(scene, cloud.centre)
         standard = None if descriptors is None else standardised_descriptors(model, descriptors[0].numpy())
-        features = model.novelty.features(standard, model.novelty.trained_views if views is None else views)
+        features = model.novelty.features(standard, model.novelty.trained_views if views is None else views, one_sided)
         widening = {}
         for target in TARGETS:
             relative = model.novelty.relative_std(target, network_std[target] / values[target], features)
@@ -273,7 +275,7 @@ def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: 
             widening[target] = std / max(values[f"{target}_std"], 1e-300)
             values[f"{target}_std"] = std
         novelty = {"descriptor_distance": None if standard is None else model.novelty.descriptor_distance(standard),
-                   "views": views, "widening": widening}
+                   "views": views, "one_sided": one_sided, "widening": widening}
     return Prediction(n_points=len(cloud), descriptors_out_of_range=outside,
                       n_descriptors=0 if descriptors is None else int(descriptors.shape[-1]), novelty=novelty,
                       network_std=network_std, **values)

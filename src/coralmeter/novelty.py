@@ -10,7 +10,11 @@ prediction can be unlike the training set in:
   typical such distance among the training corals themselves, minus one (0 for a typical
   training coral, clipped at 0);
 * ``views``: ``log(trained views / views)`` when the capture has fewer views than the
-  training scenes (0 otherwise).
+  training scenes (0 otherwise);
+* ``one_sided``: how much the cameras crowd to one side of the colony: the length of the
+  mean of the horizontal unit vectors from the colony's centre to the cameras (0 for a full
+  ring or sphere, 0.92 for an 80° arc, 1 for a single direction), beyond the training
+  scenes' (:attr:`Novelty.trained_one_sided`).
 
 The relative σ then becomes ``sqrt((c·s)² + Σ_j (w_j·f_j)²)`` per target, where ``s`` is the
 network's own relative σ (its variance plus the spread of the passes, over μ), ``f_j`` the
@@ -33,8 +37,8 @@ from scipy.spatial import cKDTree
 from coralmeter.errors import CoralmeterError
 from coralmeter.inputs import TARGETS, Z_90
 
-VERSION = 1
-FEATURES = ("descriptors", "views")
+VERSION = 2
+FEATURES = ("descriptors", "views", "one_sided")
 """The novelty features, in the order of :attr:`Novelty.weights`."""
 K_NEIGHBOURS = 5
 STANDARD_CLIP = 10.0
@@ -51,6 +55,7 @@ class Novelty:
         reference: (N, D) standardised descriptors of training corals.
         typical: median distance of a reference coral to its nearest reference corals.
         trained_views: views of the training scenes.
+        trained_one_sided: the training scenes' one-sidedness (their median).
         scale: per target, ``c``: the factor on the network's relative σ.
         weights: per target, one ``w_j`` per :data:`FEATURES`.
         fitted_on: what the widening was fitted on (sources, counts, coverage).
@@ -59,6 +64,7 @@ class Novelty:
     reference: np.ndarray
     typical: float
     trained_views: int
+    trained_one_sided: float = 0.0
     scale: dict[str, float] = field(default_factory=lambda: {t: 1.0 for t in TARGETS})
     weights: dict[str, list[float]] = field(default_factory=lambda: {t: [0.0] * len(FEATURES) for t in TARGETS})
     fitted_on: dict[str, Any] = field(default_factory=dict)
@@ -68,14 +74,15 @@ class Novelty:
         self._tree = cKDTree(self.reference)
 
     @classmethod
-    def from_reference(cls, standardised: np.ndarray, trained_views: int) -> Novelty:
+    def from_reference(cls, standardised: np.ndarray, trained_views: int, trained_one_sided: float = 0.0) -> Novelty:
         """A novelty measure (not yet fitted) over these standardised training descriptors."""
         standardised = np.clip(np.asarray(standardised, dtype=np.float32), -STANDARD_CLIP, STANDARD_CLIP)
         if len(standardised) <= K_NEIGHBOURS:
             raise CoralmeterError(f"a reference set needs more than {K_NEIGHBOURS} corals, got {len(standardised)}")
         distances, _ = cKDTree(standardised).query(standardised, k=K_NEIGHBOURS + 1)
         typical = float(np.median(distances[:, 1:].mean(axis=1)))
-        return cls(reference=standardised, typical=max(typical, 1e-6), trained_views=int(trained_views))
+        return cls(reference=standardised, typical=max(typical, 1e-6), trained_views=int(trained_views),
+                   trained_one_sided=float(trained_one_sided))
 
     def descriptor_distance(self, standardised: np.ndarray) -> float:
         """Mean distance to the nearest reference corals, in units of :attr:`typical`."""
@@ -83,11 +90,12 @@ class Novelty:
         distances, _ = self._tree.query(query, k=K_NEIGHBOURS)
         return float(np.mean(distances) / self.typical)
 
-    def features(self, standardised: np.ndarray | None, views: int) -> np.ndarray:
-        """The :data:`FEATURES` of one input (descriptors None: that feature is 0)."""
+    def features(self, standardised: np.ndarray | None, views: int, one_sided: float | None = None) -> np.ndarray:
+        """The :data:`FEATURES` of one input (descriptors or one-sidedness None: that feature is 0)."""
         distance = 0.0 if standardised is None else max(0.0, self.descriptor_distance(standardised) - 1.0)
         few = max(0.0, math.log(self.trained_views / max(int(views), 1)))
-        return np.array([distance, few])
+        sided = 0.0 if one_sided is None else max(0.0, float(one_sided) - self.trained_one_sided)
+        return np.array([distance, few, sided])
 
     def relative_std(self, target: str, network_relative: float, features: np.ndarray) -> float:
         """The widened relative σ (σ / μ) of one target."""
@@ -96,7 +104,8 @@ class Novelty:
 
     def to_dict(self) -> dict[str, Any]:
         return {"version": VERSION, "features": list(FEATURES), "reference": self.reference.tolist(),
-                "typical": self.typical, "trained_views": self.trained_views, "scale": dict(self.scale),
+                "typical": self.typical, "trained_views": self.trained_views,
+                "trained_one_sided": self.trained_one_sided, "scale": dict(self.scale),
                 "weights": {t: list(map(float, w)) for t, w in self.weights.items()}, "fitted_on": dict(self.fitted_on)}
 
     @classmethod
@@ -105,9 +114,24 @@ class Novelty:
         if data.get("version") != VERSION or list(data.get("features", ())) != list(FEATURES):
             return None
         return cls(reference=np.asarray(data["reference"], dtype=np.float32), typical=float(data["typical"]),
-                   trained_views=int(data["trained_views"]), scale={t: float(v) for t, v in data["scale"].items()},
+                   trained_views=int(data["trained_views"]), trained_one_sided=float(data["trained_one_sided"]),
+                   scale={t: float(v) for t, v in data["scale"].items()},
                    weights={t: [float(x) for x in w] for t, w in data["weights"].items()},
                    fitted_on=dict(data.get("fitted_on", {})))
+
+
+def one_sidedness(positions: np.ndarray, centre: np.ndarray) -> float:
+    """Length of the mean horizontal (x, y) unit vector from ``centre`` to the camera ``positions``.
+
+    0 when the cameras surround the colony evenly, 1 when they all look from one direction;
+    cameras straight above or below count for nothing.
+    """
+    offsets = np.asarray(positions, dtype=float)[:, :2] - np.asarray(centre, dtype=float)[:2]
+    lengths = np.linalg.norm(offsets, axis=1)
+    keep = lengths > 1e-9 * max(float(lengths.max(initial=0.0)), 1e-300)
+    if not keep.any():
+        return 0.0
+    return float(np.linalg.norm((offsets[keep] / lengths[keep, None]).mean(axis=0)))
 
 
 @dataclass

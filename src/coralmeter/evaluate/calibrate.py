@@ -17,7 +17,8 @@ import numpy as np
 
 from coralmeter.errors import CoralmeterError
 from coralmeter.extract.base import PointCloud
-from coralmeter.inference import LoadedModel, export_weights, load_model, predict_cloud, standardised_descriptors
+from coralmeter.inference import (LoadedModel, capture_geometry, export_weights, load_model, predict_cloud,
+                                  standardised_descriptors)
 from coralmeter.inputs import TARGETS
 from coralmeter.io.dataset import Dataset
 from coralmeter.io.scene import load_scene
@@ -49,16 +50,19 @@ def reference_set(model: LoadedModel, dataset_root: str | Path, split: str = "tr
     if not model.network.n_descriptors:
         raise CoralmeterError(f"{model.source} reads no descriptors: its σ cannot be widened by distance to the "
                               "training set (train with the descriptors on)")
-    standard, views = [], []
+    standard, views, sided = [], [], []
     for _, cloud, scene, cache in tqdm(list(_corals(model, Path(dataset_root), split)), desc="reference",
                                        disable=not progress, unit="coral"):
         standard.append(standardised_descriptors(model, model_descriptors(model.settings, cloud, scene, cache)))
-        views.append(len(scene.frames))
+        count, one_sided = capture_geometry(scene, cloud.centre)
+        views.append(count)
+        sided.append(one_sided)
     if len(standard) <= K_NEIGHBOURS:
         raise CoralmeterError(f"{dataset_root} has {len(standard)} {split} corals with {model.recipe.extractor} "
                               f"clouds: a reference set needs more than {K_NEIGHBOURS} (hundreds are better; extract "
                               "the split first)")
-    return Novelty.from_reference(np.stack(standard), trained_views=int(np.median(views)))
+    return Novelty.from_reference(np.stack(standard), trained_views=int(np.median(views)),
+                                  trained_one_sided=float(np.median(sided)))
 
 
 def calibration_rows(model: LoadedModel, novelty: Novelty, dataset_root: str | Path, split: str = "all",
@@ -75,7 +79,7 @@ def calibration_rows(model: LoadedModel, novelty: Novelty, dataset_root: str | P
         rows.append(CalibrationRow(source=source, truth={t: float(getattr(record, t)) for t in TARGETS},
                                    mean={t: float(getattr(prediction, t)) for t in TARGETS},
                                    network_std=dict(prediction.network_std),
-                                   features=novelty.features(standard, len(scene.frames))))
+                                   features=novelty.features(standard, *capture_geometry(scene, cloud.centre))))
     if not rows:
         raise CoralmeterError(f"no {split} corals of {dataset_root} have {model.recipe.extractor} clouds: "
                               "run 'coralmeter extract' for them first")
