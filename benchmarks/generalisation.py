@@ -7,7 +7,7 @@ the models' recipes say (``benchmarks/trust_sets.sh`` builds the shipped model's
 
     python benchmarks/generalisation.py --out /work/data/generalisation \\
         --model shipped=src/coralmeter/weights/default.pt widened=/work/data/widened.pt \\
-        --baseline convex_hull tsdf \\
+        --baseline convex_hull tsdf alpha_shape:alpha=0.029 \\
         --sets /work/data/test1250 /work/data/test_ring8 /work/data/test_section80 \\
                /work/data/test_sphere /work/data/inf_eval /work/data/scans
 
@@ -53,7 +53,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sets", nargs="+", required=True, help="evaluation datasets: DIR, NAME=DIR or DIR:SPLIT")
     parser.add_argument("--model", nargs="*", default=[], help="checkpoints: PATH or LABEL=PATH")
-    parser.add_argument("--baseline", nargs="*", default=[], help="geometric baselines by name (coralmeter baseline)")
+    parser.add_argument("--baseline", nargs="*", default=[],
+                        help="geometric baselines (coralmeter baseline): NAME or NAME:option=value,...")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--by-form", action="store_true", help="one more row per growth form of each set")
     args = parser.parse_args()
@@ -62,7 +63,10 @@ def main() -> None:
     for item in args.model:
         label, _, path = item.rpartition("=") if "=" in item else (Path(item).stem, "", item)
         columns.append((label, Path(path)))
-    columns += [(name, name) for name in args.baseline]
+    for item in args.baseline:
+        name, _, given = item.partition(":")
+        options = {k: float(v) for k, v in (pair.split("=") for pair in given.split(",") if pair)}
+        columns.append((name, (name, options)))
     results: dict[str, dict[str, list[dict]]] = {}
     for label, what in columns:
         model = load_model(what) if isinstance(what, Path) else None
@@ -75,7 +79,7 @@ def main() -> None:
                 else:
                     from coralmeter.baselines import baseline_split
 
-                    rows = baseline_split(root, split, what, {}, progress=True)
+                    rows = baseline_split(root, split, what[0], what[1], progress=True)
                 path.parent.mkdir(parents=True, exist_ok=True)
                 write_predictions(path, rows)
             results.setdefault(name, {})[label] = _rows(path)

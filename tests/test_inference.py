@@ -146,3 +146,10 @@ def test_the_shipped_model_records_its_whole_recipe():
     assert recipe.n_points == 512 and recipe.capture == "rendered"
     assert recipe.descriptors == {"global": 1, "local_shape": 2, "silhouettes": 1}
     assert (recipe.render["width"], recipe.render["height"], recipe.render["views"]) == (512, 384, 30)
+    # σ widening for unlike inputs, fitted on held-out captures and sources
+    from coralmeter.novelty import FEATURES
+
+    novelty = model.novelty
+    assert novelty is not None and novelty.trained_views == 30 and len(novelty.reference) >= 100
+    assert all(len(novelty.weights[t]) == len(FEATURES) for t in ("volume", "surface_area"))
+    assert model.calibration == novelty.scale
