@@ -69,12 +69,13 @@ def main() -> None:
         columns.append((name, (name, options)))
     results: dict[str, dict[str, list[dict]]] = {}
     for label, what in columns:
-        model = load_model(what) if isinstance(what, Path) else None
+        model = None
         for item in args.sets:
             name, root, split = _parse(item)
             path = args.out / label / name / "predictions.csv"
             if not path.is_file():
-                if model is not None:
+                if isinstance(what, Path):
+                    model = model or load_model(what)
                     rows = predict_split(model, root, split, progress=True)
                 else:
                     from coralmeter.baselines import baseline_split

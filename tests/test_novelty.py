@@ -28,11 +28,12 @@ def test_a_training_like_input_has_no_novelty_and_a_far_one_has_much():
     novelty = Novelty.from_reference(_reference(), trained_views=30)
     inside = novelty.features(np.zeros(6), views=30)
     far = novelty.features(np.full(6, 6.0), views=30)
-    assert inside[0] == inside[1] == inside[2] == 0.0
+    assert inside[0] == inside[1] == inside[2] == inside[3] == 0.0
     assert far[0] > 5 and novelty.descriptor_distance(np.full(6, 6.0)) > novelty.descriptor_distance(np.zeros(6))
     assert novelty.features(np.zeros(6), views=8)[1] == pytest.approx(math.log(30 / 8))
     assert novelty.features(np.zeros(6), views=60)[1] == 0.0
     assert novelty.features(np.zeros(6), views=30, one_sided=0.92)[2] == pytest.approx(0.92)
+    assert novelty.features(np.zeros(6), views=30, forced=True)[3] == 1.0
 
 
 def test_one_sidedness_tells_a_ring_from_an_arc():
@@ -57,7 +58,7 @@ def _rows(rng, source, n, feature, spread):
     """Relative errors ~ N(0, sqrt(0.1² + (spread·feature)²)) around μ = 1."""
     rows = []
     for _ in range(n):
-        f = np.array([feature * rng.uniform(0.5, 1.5), 0.0, 0.0])
+        f = np.array([feature * rng.uniform(0.5, 1.5), 0.0, 0.0, 0.0])
         sd = math.sqrt(0.1**2 + (spread * f[0]) ** 2)
         mean = 1.0
         truth = mean * (1 - rng.normal(0, sd))
@@ -72,7 +73,7 @@ def test_the_fit_widens_sigma_where_inputs_are_unlike_and_keeps_it_where_they_ar
     like, unlike = _rows(rng, "val", 400, 0.0, 0.0), _rows(rng, "other", 100, 2.0, 0.25)
     c, w, _ = fit_widening(like + unlike, "volume")
     assert c == pytest.approx(2.0, rel=0.25)  # the network's 0.05 against the true 0.1
-    assert w[0] == pytest.approx(0.25, rel=0.35) and w[1] == w[2] == 0.0
+    assert w[0] == pytest.approx(0.25, rel=0.35) and w[1] == w[2] == w[3] == 0.0
     novelty = Novelty.from_reference(_reference(), trained_views=30)
     novelty.scale["volume"], novelty.weights["volume"] = c, w
     # with the validation temperature alone (here 2.0), the unlike corals are mostly outside their intervals
@@ -108,7 +109,7 @@ def _widened(model: LoadedModel) -> LoadedModel:
                           for seed in range(12)])
     model.novelty = Novelty.from_reference(reference, trained_views=30)
     model.novelty.scale = {"volume": 0.7, "surface_area": 1.3}
-    model.novelty.weights = {"volume": [0.3, 0.2, 0.5], "surface_area": [0.1, 0.4, 0.5]}
+    model.novelty.weights = {"volume": [0.3, 0.2, 0.5, 0.6], "surface_area": [0.1, 0.4, 0.5, 0.7]}
     return model
 
 
@@ -124,7 +125,12 @@ def test_predict_widens_sigma_with_the_distance_and_not_the_mean(tmp_path):
     assert far.volume_std / far.volume == pytest.approx(
         model.novelty.relative_std("volume", far.network_std["volume"] / far.volume,
                                    model.novelty.features(standardised_descriptors(
-                                       model, model_descriptors(SETTINGS, unlike)), 30, None)))
+                                       model, model_descriptors(SETTINGS, unlike)), 30, None, False)))
+    # a cloud of another extractor than the training clouds' (predict --force) counts as unlike too
+    carved = _cloud(seed=99)
+    carved.meta["extractor"] = "carve"
+    assert predict_cloud(model, carved).novelty["extractor_forced"] is True
+    assert predict_cloud(model, carved).volume_std > predict_cloud(model, like).volume_std
     # the uncalibrated σ is the network's own, never widened
     raw = predict_cloud(model, unlike, calibrated=False)
     assert raw.novelty is None and raw.volume_std == pytest.approx(far.network_std["volume"])

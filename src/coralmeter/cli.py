@@ -242,7 +242,8 @@ def calibrate(fit: list[Path], reference: Path, out: Path, checkpoint: Optional[
 
     Args:
         fit: calibration datasets held out from training, each one source (the validation split,
-            other captures, other generators), extracted as the model's recipe says.
+            other captures, other generators), extracted as the model's recipe says; DIR@carve
+            reads a dataset's carve clouds instead, forced on the model (as predict --force).
         reference: a dataset of the model's training corals, extracted as trained.
         out: the calibrated model file to write (.pt).
         checkpoint: the model to calibrate (default: the shipped model).

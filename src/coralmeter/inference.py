@@ -198,7 +198,7 @@ class Prediction:
     """How many of the cloud's descriptors lie beyond the training range (where the model clamps them)."""
     n_descriptors: int = 0
     novelty: dict[str, Any] | None = None
-    """With a σ widening: ``{"descriptor_distance", "views", "one_sided", "widening": {target: factor}}``
+    """With a σ widening: ``{"descriptor_distance", "views", "one_sided", "extractor_forced", "widening": {target: factor}}``
     (the distance in units of a typical training coral's; the scene's views and one-sidedness,
     None without a scene, when they count as the training scenes'; the factor by which σ was
     widened)."""
@@ -266,8 +266,10 @@ def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: 
     novelty = None
     if model.novelty is not None and calibrated:
         views, one_sided = capture_geometry(scene, cloud.centre)
+        forced = cloud.meta.get("extractor") != recipe.extractor
         standard = None if descriptors is None else standardised_descriptors(model, descriptors[0].numpy())
-        features = model.novelty.features(standard, model.novelty.trained_views if views is None else views, one_sided)
+        features = model.novelty.features(standard, model.novelty.trained_views if views is None else views, one_sided,
+                                          forced=forced)
         widening = {}
         for target in TARGETS:
             relative = model.novelty.relative_std(target, network_std[target] / values[target], features)
@@ -275,7 +277,7 @@ def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: 
             widening[target] = std / max(values[f"{target}_std"], 1e-300)
             values[f"{target}_std"] = std
         novelty = {"descriptor_distance": None if standard is None else model.novelty.descriptor_distance(standard),
-                   "views": views, "one_sided": one_sided, "widening": widening}
+                   "views": views, "one_sided": one_sided, "extractor_forced": forced, "widening": widening}
     return Prediction(n_points=len(cloud), descriptors_out_of_range=outside,
                       n_descriptors=0 if descriptors is None else int(descriptors.shape[-1]), novelty=novelty,
                       network_std=network_std, **values)

@@ -14,7 +14,9 @@ prediction can be unlike the training set in:
 * ``one_sided``: how much the cameras crowd to one side of the colony: the length of the
   mean of the horizontal unit vectors from the colony's centre to the cameras (0 for a full
   ring or sphere, 0.92 for an 80° arc, 1 for a single direction), beyond the training
-  scenes' (:attr:`Novelty.trained_one_sided`).
+  scenes' (:attr:`Novelty.trained_one_sided`);
+* ``extractor_forced``: 1 when the cloud comes from another extractor than the training
+  clouds (``--force``), else 0.
 
 The relative σ then becomes ``sqrt((c·s)² + Σ_j (w_j·f_j)²)`` per target, where ``s`` is the
 network's own relative σ (its variance plus the spread of the passes, over μ), ``f_j`` the
@@ -37,8 +39,8 @@ from scipy.spatial import cKDTree
 from coralmeter.errors import CoralmeterError
 from coralmeter.inputs import TARGETS, Z_90
 
-VERSION = 2
-FEATURES = ("descriptors", "views", "one_sided")
+VERSION = 3
+FEATURES = ("descriptors", "views", "one_sided", "extractor_forced")
 """The novelty features, in the order of :attr:`Novelty.weights`."""
 K_NEIGHBOURS = 5
 STANDARD_CLIP = 10.0
@@ -90,12 +92,13 @@ class Novelty:
         distances, _ = self._tree.query(query, k=K_NEIGHBOURS)
         return float(np.mean(distances) / self.typical)
 
-    def features(self, standardised: np.ndarray | None, views: int, one_sided: float | None = None) -> np.ndarray:
+    def features(self, standardised: np.ndarray | None, views: int, one_sided: float | None = None,
+                 forced: bool = False) -> np.ndarray:
         """The :data:`FEATURES` of one input (descriptors or one-sidedness None: that feature is 0)."""
         distance = 0.0 if standardised is None else max(0.0, self.descriptor_distance(standardised) - 1.0)
         few = max(0.0, math.log(self.trained_views / max(int(views), 1)))
         sided = 0.0 if one_sided is None else max(0.0, float(one_sided) - self.trained_one_sided)
-        return np.array([distance, few, sided])
+        return np.array([distance, few, sided, float(bool(forced))])
 
     def relative_std(self, target: str, network_relative: float, features: np.ndarray) -> float:
         """The widened relative σ (σ / μ) of one target."""

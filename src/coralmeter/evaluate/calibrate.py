@@ -28,16 +28,18 @@ from coralmeter.novelty import K_NEIGHBOURS, CalibrationRow, Novelty, coverage, 
 log = logging.getLogger(__name__)
 
 
-def _corals(model: LoadedModel, dataset_root: Path, split: str):
-    """(record, cloud, scene, cache) of each coral of a split that has the model's clouds."""
+def _corals(model: LoadedModel, dataset_root: Path, split: str, extractor: str | None = None):
+    """(record, cloud, scene, cache) of each coral of a split that has the model's clouds (or, forced,
+    another extractor's)."""
     dataset = Dataset(dataset_root).require()
-    extractor = model.recipe.extractor
+    extractor = extractor or model.recipe.extractor
     for record in dataset.records(split):
         path = dataset.points_path(record.id, extractor)
         if not path.is_file():
             continue
         cloud = PointCloud.load(path)
-        model.recipe.check_cloud(cloud, str(path))
+        if extractor == model.recipe.extractor:
+            model.recipe.check_cloud(cloud, str(path))
         yield record, cloud, load_scene(dataset.scene_dir(record.id)), \
             DescriptorCache(dataset.descriptors_path(record.id, extractor))
 
@@ -65,23 +67,39 @@ def reference_set(model: LoadedModel, dataset_root: str | Path, split: str = "tr
                                   trained_one_sided=float(np.median(sided)))
 
 
+def split_fit_entry(entry: str | Path) -> tuple[Path, str | None]:
+    """``DIR`` or ``DIR@EXTRACTOR`` (that extractor's clouds, forced on the model) → (folder, extractor)."""
+    text = str(entry)
+    folder, at, extractor = text.rpartition("@")
+    if at and extractor and "/" not in extractor:
+        from coralmeter.extract import EXTRACTORS
+
+        return Path(folder), EXTRACTORS.check(extractor)
+    return Path(text), None
+
+
 def calibration_rows(model: LoadedModel, novelty: Novelty, dataset_root: str | Path, split: str = "all",
-                     source: str | None = None, progress: bool = False) -> list[CalibrationRow]:
-    """Each coral's truth, μ, network σ and novelty features."""
+                     source: str | None = None, progress: bool = False,
+                     extractor: str | None = None) -> list[CalibrationRow]:
+    """Each coral's truth, μ, network σ and novelty features (``extractor``: another extractor's
+    clouds, as ``predict --force`` would measure them)."""
     from tqdm.auto import tqdm
 
-    source = source or Path(dataset_root).name
+    forced = extractor is not None and extractor != model.recipe.extractor
+    source = source or Path(dataset_root).name + (f"@{extractor}" if forced else "")
+    extractor = extractor or model.recipe.extractor
     rows = []
-    for record, cloud, scene, cache in tqdm(list(_corals(model, Path(dataset_root), split)), desc=source,
+    for record, cloud, scene, cache in tqdm(list(_corals(model, Path(dataset_root), split, extractor)), desc=source,
                                             disable=not progress, unit="coral"):
         prediction = predict_cloud(model, cloud, calibrated=False, scene=scene, cache=cache)
         standard = standardised_descriptors(model, model_descriptors(model.settings, cloud, scene, cache))
         rows.append(CalibrationRow(source=source, truth={t: float(getattr(record, t)) for t in TARGETS},
                                    mean={t: float(getattr(prediction, t)) for t in TARGETS},
                                    network_std=dict(prediction.network_std),
-                                   features=novelty.features(standard, *capture_geometry(scene, cloud.centre))))
+                                   features=novelty.features(standard, *capture_geometry(scene, cloud.centre),
+                                                             forced=forced)))
     if not rows:
-        raise CoralmeterError(f"no {split} corals of {dataset_root} have {model.recipe.extractor} clouds: "
+        raise CoralmeterError(f"no {split} corals of {dataset_root} have {extractor} clouds: "
                               "run 'coralmeter extract' for them first")
     return rows
 
@@ -114,7 +132,8 @@ def calibrate(checkpoint: str | Path | None, reference: str | Path, fit: Sequenc
     Args:
         checkpoint: the model (default: the shipped one).
         reference: a dataset of the model's training corals, extracted as trained.
-        fit: calibration datasets held out from training (each one source).
+        fit: calibration datasets held out from training (each one source); ``DIR@EXTRACTOR``
+            reads that extractor's clouds, forced on the model (what ``predict --force`` does).
         out: the model file to write (``.pt``).
         reference_split: which of the reference dataset's corals.
         fit_split: which corals of each calibration dataset.
@@ -131,8 +150,9 @@ def calibrate(checkpoint: str | Path | None, reference: str | Path, fit: Sequenc
     model = load_model(checkpoint)
     novelty = reference_set(model, reference, reference_split, progress=progress)
     rows: list[CalibrationRow] = []
-    for root in fit:
-        rows += calibration_rows(model, novelty, root, fit_split, progress=progress)
+    for entry in fit:
+        root, extractor = split_fit_entry(entry)
+        rows += calibration_rows(model, novelty, root, fit_split, progress=progress, extractor=extractor)
     report = fit_novelty(novelty, rows, model.calibration)
     novelty.fitted_on = {"reference": f"{reference} ({reference_split}, {len(novelty.reference)} corals)",
                          "sources": report}
