@@ -24,9 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
+from coralmeter.evaluate.metrics import regression_metrics
 from coralmeter.evaluate.predictions import predict_split, write_predictions
 from coralmeter.inference import load_model
-from coralmeter.inputs import TARGETS, Z_90
+from coralmeter.inputs import TARGETS
 
 
 def _parse(item: str) -> tuple[str, Path, str]:
@@ -41,12 +42,13 @@ def _rows(path: Path) -> list[dict]:
                  for k, v in row.items()} for row in csv.DictReader(handle)]
 
 
-def _summary(rows: list[dict], target: str) -> tuple[float, float, float]:
-    errors = np.array([100 * r[f"{target}_rel_error"] for r in rows])
-    std = np.array([r[f"{target}_std"] if isinstance(r[f"{target}_std"], float) else math.nan for r in rows])
-    pred, truth = np.array([r[f"{target}_pred"] for r in rows]), np.array([r[target] for r in rows])
-    covered = float(np.mean(np.abs(pred - truth) <= Z_90 * std)) if np.all(np.isfinite(std)) else math.nan
-    return float(errors.mean()), float(np.median(errors)), covered
+def _summary(rows: list[dict], target: str) -> tuple[float, float, float | None]:
+    """MAPE, median APE and 90 % coverage (None without σ) of one target."""
+    def column(name: str) -> np.ndarray:
+        return np.array([r[name] if isinstance(r[name], float) else math.nan for r in rows])
+
+    metrics = regression_metrics(column(target), column(f"{target}_pred"), column(f"{target}_std"))
+    return metrics["mape_mean"], metrics["mape_median"], metrics["coverage_90"]
 
 
 def main() -> None:
@@ -101,7 +103,7 @@ def main() -> None:
                 n = len(rows)
                 for target in TARGETS:
                     mape, median, covered = _summary(rows, target)
-                    cov = "–" if math.isnan(covered) else f"{covered:.2f}"
+                    cov = "–" if covered is None else f"{covered:.2f}"
                     cells.append(f"{mape:.1f} ({median:.1f}) · {cov}")
             print(f"| {row_name} | {n} | " + " | ".join(cells) + " |")
 

@@ -10,6 +10,7 @@ import trimesh
 from trimesh.ray.ray_pyembree import RayMeshIntersector
 
 from coralmeter.io.scene import Camera, save_npy, save_png, write_transforms
+from coralmeter.render.cameras import look_at
 from shapes import lobed_blob
 
 
@@ -28,18 +29,6 @@ def normalise(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
 def bumpy_blob(seed: int = 0) -> trimesh.Trimesh:
     """A star-shaped blob with lobes and dents (non-convex), watertight."""
     return lobed_blob(seed)
-
-
-def look_at(position: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """Camera-to-world matrix (OpenGL axes) of a camera at ``position`` looking at ``target``."""
-    forward = target - position
-    forward /= np.linalg.norm(forward)
-    right = np.cross(forward, [0.0, 0.0, 1.0])
-    right /= np.linalg.norm(right)
-    up = np.cross(right, forward)
-    matrix = np.eye(4)
-    matrix[:3, 0], matrix[:3, 1], matrix[:3, 2], matrix[:3, 3] = right, up, -forward, position
-    return matrix
 
 
 def ring_cameras(views: int, width: int, height: int, distance: float = 2.6,

@@ -18,20 +18,10 @@ from coralmeter.reconstruct.mvs import (
     select_neighbours,
     stereo_depths,
 )
+from coralmeter.render.cameras import look_at
 
 RADIUS = 0.5
 WIDTH, HEIGHT = 128, 96
-
-
-def look_at(position: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """Camera-to-world matrix (OpenGL axes) of a camera at position looking at target, z up."""
-    forward = (target - position) / np.linalg.norm(target - position)
-    right = np.cross(forward, [0.0, 0.0, 1.0])
-    right /= np.linalg.norm(right)
-    up = np.cross(right, forward)
-    matrix = np.eye(4)
-    matrix[:3, 0], matrix[:3, 1], matrix[:3, 2], matrix[:3, 3] = right, up, -forward, position
-    return matrix
 
 
 def ring(views: int = 6, step_deg: float = 12.0) -> list[Camera]:
