@@ -70,7 +70,7 @@ def capture_warnings(scene: Scene, recipe: InputRecipe, needs_masks: bool) -> li
     trained = recipe.render.get("views") if capture_kind(scene) == recipe.capture == "rendered" else None
     if trained and views < FEW_VIEWS_SHARE * trained:
         found.append(warning("few_views", f"{views} views, against {trained} in the model's training scenes: "
-                                          "expect larger errors than the model's σ says"))
+                                          "expect larger errors (a calibrated model widens σ for them)"))
     elif trained is None and views < PHOTO_FEW_VIEWS:
         found.append(warning("few_views", f"{views} views: fewer than {PHOTO_FEW_VIEWS} leave much of the colony unseen"))
     if needs_masks and all(frame.mask_path is not None for frame in scene.frames):

@@ -2,7 +2,8 @@
 
 Steps: read the photos (EXIF focal lengths), masks (given, plain backdrop, or GrabCut seeded
 from the colony's SfM points), cameras (COLMAP, an existing COLMAP model or transforms.json),
-depth maps (plane-sweep stereo), scale (ArUco marker or a known largest dimension). The scene
+depth maps (plane-sweep stereo), scale (ArUco marker, a known largest dimension, or two points a
+known distance apart marked in the photos). The scene
 folder is written atomically; its ``transforms.json`` records every step under
 ``"coralmeter_reconstruct"``.
 """
@@ -53,6 +54,9 @@ class ReconstructOptions:
     """Scale target seen in the photos, e.g. aruco:4x4:5cm (dictionary and marker side)."""
     max_dimension: str | None = None
     """The colony's real largest extent (e.g. 12.5cm), recorded as the scene's scale."""
+    scale_points: str | None = None
+    """JSON file of two points a known distance apart marked in 2+ photos: {"distance": "10cm", "a": {PHOTO: [u, v],
+    ...}, "b": {...}} (full-size pixels from the top-left corner), or {"pairs": [...]} of several; see README."""
     stereo: str = "fast"
     """Multi-view stereo preset: fast (half resolution; what the shipped photo model was trained on) or default
     (full resolution: depth maps about 1.6x as accurate, 4x slower)."""
@@ -83,6 +87,15 @@ class ReconstructOptions:
             path = getattr(self, name)
             if path is not None and not Path(path).is_dir():
                 raise CoralmeterError(f"--{name.replace('_', '-')} {path} is not a folder")
+        scales = [flag for flag, value in (("--target", self.target), ("--max-dimension", self.max_dimension),
+                                           ("--scale-points", self.scale_points)) if value is not None]
+        if len(scales) > 1:
+            raise CoralmeterError(f"give one scale, not {' and '.join(scales)}: --target (a marker), "
+                                  "--max-dimension (the colony's size) or --scale-points (two marked points)")
+        if self.scale_points is not None:
+            from coralmeter.reconstruct.scale import read_scale_points
+
+            read_scale_points(self.scale_points)
         if self.target is not None:
             from coralmeter.reconstruct.scale import parse_target
 
@@ -121,6 +134,8 @@ class Registration:
         mask_report: how the masks were made.
         result: cameras per photo (None = not registered) and sparse points, in COLMAP's world.
         seconds: per step.
+        photo_sizes: each photo's full size (width, height), as shown.
+        scale_points: the marked pairs of ``--scale-points``, checked against the photos; None without.
     """
 
     names: list[str]
@@ -129,6 +144,8 @@ class Registration:
     mask_report: dict[str, Any]
     result: SfmResult
     seconds: dict[str, float]
+    photo_sizes: list[tuple[int, int]] = field(default_factory=list)
+    scale_points: list[Any] | None = None
 
 
 def register_photos(photos: str | Path, options: ReconstructOptions | None = None,
@@ -150,6 +167,13 @@ def register_photos(photos: str | Path, options: ReconstructOptions | None = Non
     started = time.perf_counter()
     listed = read_photos(photos_dir)
     names = [photo.path.name for photo in listed]
+    photo_sizes = [(photo.width, photo.height) for photo in listed]
+    scale_points = None
+    if options.scale_points is not None:
+        # Checked against the photos now, before the long steps.
+        from coralmeter.reconstruct.scale import read_scale_points
+
+        scale_points = read_scale_points(options.scale_points, dict(zip(names, photo_sizes)), folder=photos_dir)
     images, intrinsics = _load_photos(listed, options)
     seconds = {"read": time.perf_counter() - started}
     mark = time.perf_counter()
@@ -159,7 +183,7 @@ def register_photos(photos: str | Path, options: ReconstructOptions | None = Non
     with tempfile.TemporaryDirectory(prefix="coralmeter-sfm-", dir=scratch) as work:
         result = _cameras(Path(work), names, images, intrinsics, masks, options)
     seconds["cameras"] = time.perf_counter() - mark
-    return Registration(names, images, masks, mask_report, result, seconds)
+    return Registration(names, images, masks, mask_report, result, seconds, photo_sizes, scale_points)
 
 
 def reconstruct(photos: str | Path, out: str | Path, options: ReconstructOptions | None = None,
@@ -205,6 +229,8 @@ def reconstruct(photos: str | Path, out: str | Path, options: ReconstructOptions
     report: dict[str, Any] = {"photos": len(names), "steps": ["read", "cameras"], "cameras": result.report}
     keep = [i for i, camera in enumerate(result.cameras) if camera is not None]
     cameras, points, similarity = align_to_scene([result.cameras[i] for i in keep], result.points)
+    # Marked points need only the cameras: measured now, a bad mark is refused before the long steps.
+    marked = _points_scale(registration, keep, cameras) if registration.scale_points is not None else None
     images = [_undistort(images[i], result.cameras[i], result.distortion[i]) for i in keep]
 
     mark = time.perf_counter()
@@ -232,7 +258,7 @@ def reconstruct(photos: str | Path, out: str | Path, options: ReconstructOptions
                         "coverage": [float((d > 0).sum() / max(1, m.sum())) for (d, _), m in zip(depths, masks)]}
 
     mark = time.perf_counter()
-    unit_cm, scale_report = _scale(options, images, cameras, depths, masks)
+    unit_cm, scale_report = _scale(options, images, cameras, depths, masks, marked)
     given_unit_cm = result.report.get("unit_cm")
     if unit_cm is None and given_unit_cm:
         # A metric camera file: its unit, through the alignment's change of scale.
@@ -480,9 +506,23 @@ def _without_ground(depths: list[tuple[np.ndarray, np.ndarray]], cameras: list[C
     return cleaned
 
 
+def _points_scale(registration: Registration, keep: list[int], cameras: list[Camera]):
+    """`points_scale` of the registration's marked pairs, on the registered photos' scene cameras."""
+    from coralmeter.reconstruct.scale import points_scale
+
+    names = [registration.names[i] for i in keep]
+    return points_scale(registration.scale_points, dict(zip(names, cameras)),
+                        photo_sizes={name: registration.photo_sizes[i] for name, i in zip(names, keep)},
+                        distortion={name: registration.result.distortion[i] for name, i in zip(names, keep)})
+
+
 def _scale(options: ReconstructOptions, images: list[np.ndarray], cameras: list[Camera],
-           depths: list[tuple[np.ndarray, np.ndarray]], masks: list[np.ndarray]) -> tuple[float | None, dict[str, Any]]:
-    """The length of one scene unit in cm, from the target or the known largest dimension."""
+           depths: list[tuple[np.ndarray, np.ndarray]], masks: list[np.ndarray],
+           marked: Any = None) -> tuple[float | None, dict[str, Any]]:
+    """The length of one scene unit in cm, from the target, the known largest dimension or the marked points
+    (``marked``: their `PointsScaleEstimate`, measured already)."""
+    if marked is not None:
+        return marked.unit_cm, {"source": "points", "scale_points": options.scale_points, **_jsonable(asdict(marked))}
     if options.target is not None:
         from coralmeter.reconstruct.scale import marker_scale, parse_target
 
