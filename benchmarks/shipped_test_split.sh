@@ -3,7 +3,8 @@
 #
 #   bash benchmarks/shipped_test_split.sh DATA_DIR [CHECKPOINT] [OUT]
 #
-# Generates the 1 250 corals of `coralmeter generate --count 1250 --seed 0` (meshes only, a few
+# Generates the 1 250 corals of `coralmeter generate --count 1250 --seed 0` over the seven growth
+# forms the generator had then (named: later forms come after them; meshes only, a few
 # minutes), then renders (30 ring views, 512x384, no RGB) and extracts (depth, noise model on)
 # only the 133 test corals, in a dataset folder of their own, DATA_DIR/test1250, whose meshes
 # link to the full set's. Every step resumes: run it again after an interruption.
@@ -15,7 +16,8 @@ read -ra coralmeter <<< "${CORALMETER:-coralmeter}"
 python=${PYTHON:-python}
 workers=${WORKERS:-2}
 
-"${coralmeter[@]}" generate --out "$data/train1250" --count 1250 --seed 0 --workers "$workers"
+"${coralmeter[@]}" generate --out "$data/train1250" --count 1250 --seed 0 \
+    --morphologies branching corymbose tabular massive columnar foliose fan --workers "$workers"
 "$python" - "$data/train1250" "$data/test1250" <<'PY'
 import os, shutil, sys
 from pathlib import Path

@@ -351,7 +351,7 @@ def demo(out: Path = Path("demo_out"), count: int = 7, seed: int = 900_000, widt
 
     Args:
         out: working folder (a dataset folder plus the figure and table).
-        count: corals to make (seven: one of each growth form).
+        count: corals to make (seven: one of each of the first seven growth forms).
         seed: dataset seed (far from any used for training).
         width: image width, pixels.
         height: image height, pixels.

@@ -34,6 +34,7 @@ def run_demo(out: str | Path, count: int = 7, seed: int = 900_000, width: int = 
     from coralmeter.evaluate.plots import plot_all
     from coralmeter.evaluate.predictions import prediction_row, write_predictions
     from coralmeter.generate import GenerateConfig, generate_dataset
+    from coralmeter.generate.procedural import FIRST_FORMS
     from coralmeter.inference import default_checkpoint, load_model
     from coralmeter.reconstruct.photos import export_photos
     from coralmeter.reconstruct.pipeline import ReconstructOptions
@@ -42,7 +43,7 @@ def run_demo(out: str | Path, count: int = 7, seed: int = 900_000, width: int = 
     out = Path(out)
     started = time.perf_counter()
     root = out / "dataset"
-    generate_dataset(root, GenerateConfig(count=count, seed=seed, workers=workers))
+    generate_dataset(root, GenerateConfig(count=count, seed=seed, workers=workers, morphologies=FIRST_FORMS))
     generated = time.perf_counter()
     # Dimmer lights than the rendered-depth default keep pale colonies' texture from saturating.
     render_dataset(root, RenderConfig(width=width, height=height, views=views, texture=1.0, background="reef",

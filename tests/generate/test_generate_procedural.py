@@ -10,7 +10,7 @@ import trimesh
 
 from coralmeter.errors import CoralmeterError
 from coralmeter.generate import GENERATORS, GenerateConfig, generate_coral, scanline_estimates
-from coralmeter.generate.procedural import MORPHOLOGIES
+from coralmeter.generate.procedural import MORPHOLOGIES, realise
 
 FORMS = list(MORPHOLOGIES)
 DEFAULT_RESOLUTION = GenerateConfig().resolution
@@ -103,3 +103,42 @@ def test_unknown_generator_is_a_user_error():
 
 def test_the_generators_offered():
     assert GENERATORS.names() == ("procedural", "infinigen")
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_tubes_are_hollow_and_open_at_the_top(seed):
+    # The cavity is part of the colony's outside: a path from halfway down each tube's axis to
+    # beyond its rim stays outside the solid (an enclosed void would have been filled).
+    plan, _ = MORPHOLOGIES["tubular"](np.random.default_rng(seed))
+    assert plan.hollows
+    mesh = realise(plan, DEFAULT_RESOLUTION).mesh()
+    for path in plan.hollows:
+        assert not mesh.contains(path).any(), seed
+    assert mesh.volume < 0.5 * mesh.convex_hull.volume, "the walls, not the filled tubes"
+
+
+@pytest.mark.parametrize("morphology, most", [("laminar", 0.02), ("palmate", 0.025)])
+def test_plates_and_blades_are_thin(morphology, most):
+    for seed in (0, 1):
+        mesh = generate_coral(seed, morphology, resolution=DEFAULT_RESOLUTION).mesh
+        assert mesh.volume / mesh.area < most, (morphology, seed)  # half the mean thickness
+
+
+def test_meandroid_valleys_add_far_more_area_than_massive_grooves():
+    for seed in (0, 1):
+        rough = {m: (mesh := generate_coral(seed, m, resolution=DEFAULT_RESOLUTION).mesh).area / mesh.volume ** (2 / 3)
+                 for m in ("meandroid", "massive")}
+        assert rough["meandroid"] > 1.25 * rough["massive"], (seed, rough)
+
+
+def test_encrusting_colony_is_a_low_crust():
+    for seed in range(4):
+        mesh = generate_coral(seed, "encrusting", resolution=64).mesh
+        assert mesh.extents[2] <= 0.25 * mesh.extents[:2].max(), seed
+
+
+def test_first_forms_lead_the_form_list():
+    """Datasets of 0.1–0.6 cycled through these seven in this order: the list must keep them first."""
+    from coralmeter.generate.procedural import FIRST_FORMS
+
+    assert tuple(MORPHOLOGIES)[: len(FIRST_FORMS)] == FIRST_FORMS
