@@ -1,10 +1,13 @@
 """A dataset of some corals of another, sharing their meshes and ground truth (for photo renders).
 
     python benchmarks/subset_dataset.py /work/data/train1250 /work/data/photo_train --splits train val --per-form 40
+    python benchmarks/subset_dataset.py /work/data/train1250 /work/data/mix_ring8 --splits train --part 4/8
 
 Takes the first ``--per-form`` corals (by id) of each growth form in the chosen splits, writes
 their rows to ``OUT/corals.csv`` and links each ``mesh.ply``; rendering, reconstruction and
-extraction then write only into OUT. Re-running adds nothing already there.
+extraction then write only into OUT. Re-running adds nothing already there. ``--part K/N``
+first keeps only the corals whose place among their form's corals (by id) is K modulo N, so
+that N subsets with K = 0 … N-1 share no coral (each can then be rendered another way).
 """
 
 from __future__ import annotations
@@ -23,12 +26,25 @@ def main() -> None:
     parser.add_argument("out", type=Path)
     parser.add_argument("--splits", nargs="+", default=["test"])
     parser.add_argument("--per-form", type=int, default=20)
+    parser.add_argument("--part", default="0/1", help="K/N: only corals whose place in their form is K mod N")
     args = parser.parse_args()
+    try:
+        part, parts = (int(v) for v in args.part.split("/"))
+        if not 0 <= part < parts:
+            raise ValueError
+    except ValueError:
+        parser.error(f"--part {args.part!r}: give K/N with 0 <= K < N, e.g. 2/8")
     source = Dataset(args.source).require()
     chosen = []
     per_form: dict[str, int] = defaultdict(int)
+    place: dict[str, int] = defaultdict(int)
     for record in source.records():
-        if record.split in args.splits and per_form[record.morphology] < args.per_form:
+        if record.split not in args.splits:
+            continue
+        place[record.morphology] += 1
+        if (place[record.morphology] - 1) % parts != part:
+            continue
+        if per_form[record.morphology] < args.per_form:
             per_form[record.morphology] += 1
             chosen.append(record)
     out = Dataset(args.out)
@@ -39,7 +55,8 @@ def main() -> None:
         if not link.exists():
             os.symlink(source.mesh_path(record.id).resolve(), link)
     out.write_records(chosen)
-    out.write_info({"subset_of": str(source.root), "splits": args.splits, "per_form": args.per_form})
+    out.write_info({"subset_of": str(source.root), "splits": args.splits, "per_form": args.per_form,
+                    "part": args.part})
     print(f"{len(chosen)} corals in {out.root}: " + ", ".join(f"{form} {n}" for form, n in sorted(per_form.items())))
 
 
