@@ -68,4 +68,5 @@ def test_an_infinigen_coral_is_a_closed_volume_that_agrees_with_its_estimates():
     assert coral.params["factory"] == "ElkhornCoralFactory" and report["method"].startswith("union")
     assert report["faces_out"] <= 150_000 < report["faces_in"]
     assert report["volume_after"] == pytest.approx(report["scanline_volume"], rel=0.03)
-    assert report["volume_after"] == pytest.approx(report["inside_volume"], rel=0.03)
+    # The points-inside estimate is random: within three of its standard errors (about 2 % on this thin coral).
+    assert abs(report["volume_after"] - report["inside_volume"]) <= 3 * report["inside_error"] + 0.01 * report["volume_after"]

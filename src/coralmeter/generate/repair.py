@@ -86,6 +86,8 @@ class RepairReport:
     inside_volume: float
     """Monte-Carlo estimate of the result's volume: the share of random points of its box that
     are inside it (ray parity), which overlapping parts do not fool as they fool the other two."""
+    inside_error: float | None = None
+    """Standard error of ``inside_volume`` (a thin coral fills a few % of its box: a few % error)."""
     wrap_resolution: int | None = None
     interior_share: float | None = None
     """Wrap only: share of the wrapped volume more than one voxel from the surface."""
@@ -356,7 +358,7 @@ def repair(mesh: trimesh.Trimesh, max_faces: int = MAX_FACES, resolution: int | 
     report = RepairReport(method=method, bodies=bodies, open_bodies=open_bodies, faces_in=faces_in,
                           faces_out=len(result.faces), area_before=area_before, volume_before=volume_before,
                           volume_after=volume, area_after=area, scanline_volume=scan_volume, scanline_area=scan_area,
-                          inside_volume=inside_volume,
+                          inside_volume=inside_volume, inside_error=inside_error,
                           wrap_resolution=used_resolution, interior_share=share)
     for name, value, estimate in (("volume", volume, scan_volume), ("surface_area", area, scan_area)):
         if abs(value - estimate) > SCANLINE_TOLERANCE[name] * estimate:
