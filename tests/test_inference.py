@@ -145,7 +145,9 @@ def test_the_shipped_model_records_its_whole_recipe():
     assert model.calibrated and recipe.extractor == "depth" and recipe.extractor_options["noise"] is True
     assert recipe.n_points == 512 and recipe.capture == "rendered"
     assert recipe.descriptors == {"global": 1, "local_shape": 2, "silhouettes": 1}
-    assert (recipe.render["width"], recipe.render["height"], recipe.render["views"]) == (512, 384, 30)
+    assert (recipe.render["width"], recipe.render["height"]) == (512, 384)
+    # trained on many captures: what varied among its training scenes is not part of its recipe
+    assert not {"views", "layout", "fov_range_deg", "margin"} & set(recipe.render)
     # σ widening for unlike inputs, fitted on held-out captures and sources
     from coralmeter.novelty import FEATURES
 

@@ -105,11 +105,13 @@ def test_the_shipped_model_measures_a_small_scene_and_says_how_it_differs(blob_s
     assert result.units == "cm" and np.isfinite([result.volume, result.surface_area]).all()
     assert result.volume > 0 and result.volume_std > 0 and result.surface_area > 0
     codes = [w["code"] for w in result.warnings]
-    # a 64x48 blob is like no training capture, so σ is widened too
-    assert codes == ["few_views", "capture_differs", "out_of_range", "unfamiliar"]
-    assert result.novelty["views"] == 8 and min(result.novelty["widening"].values()) > 1.5
-    assert "8 views, against 30" in result.warnings[0]["message"]
-    assert "render.views: model 30, input 8" in result.warnings[1]["message"]
+    # a 64x48 blob: its size differs from every training capture's; its 8 views do not (the
+    # shipped model trained on rings of 8), so they neither differ nor widen σ
+    assert codes == ["few_views", "capture_differs", "out_of_range"]
+    assert result.novelty["views"] == 8 and result.novelty["descriptor_distance"] > 3
+    assert "8 views: fewer than 12" in result.warnings[0]["message"]
+    assert "render.width: model 512, input 64" in result.warnings[1]["message"]
+    assert "render.views" not in result.warnings[1]["message"]
 
 
 def test_predict_refuses_another_extractor_unless_forced(blob_scene):
