@@ -32,7 +32,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -89,16 +89,21 @@ def run(args: list[str]) -> float:
     return time.perf_counter() - started
 
 
-def killed_until_done(args: list[str], seconds: float, rng: np.random.Generator, resume: Path | None = None) -> int:
+def killed_until_done(args: list[str], seconds: float, rng: np.random.Generator, resume: Path | None = None,
+                      prepare: Callable[[], None] | None = None) -> int:
     """Run, kill at a random moment, and run again (from ``resume`` once it exists) until a run completes.
 
-    The first run is always killed (within 10–90 % of the uninterrupted time ``seconds``);
-    later ones at a random moment up to 1.5 times it, so that some finish. A rerun starts at
-    once: killed workers not yet reaped count as dead to it (``io.atomic``).
+    The first run is killed within 10–90 % of the uninterrupted time ``seconds``; later ones
+    at a random moment up to 1.5 times it, so that some finish. A rerun starts at once: killed
+    workers not yet reaped count as dead to it (``io.atomic``). When the first run finishes
+    before its kill (the uninterrupted time was measured on a busier machine), ``prepare``
+    puts the trial's inputs back and the trial starts over with that run's own time, up to
+    4 times, so that every trial is killed at least once.
     """
-    kills = 0
+    kills = attempts = 0
     while True:
         command = [*CLI, *args, *(["--resume", str(resume)] if resume is not None and resume.is_file() else [])]
+        started = time.perf_counter()
         process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
         limit = seconds * (rng.uniform(0.1, 0.9) if kills == 0 else rng.uniform(0.1, 1.5))
         try:
@@ -110,6 +115,11 @@ def killed_until_done(args: list[str], seconds: float, rng: np.random.Generator,
             continue
         if process.returncode != 0:
             raise RuntimeError(f"{' '.join(args[:2])} failed after {kills} kills: {err.decode()[-500:]}")
+        if kills == 0 and prepare is not None and attempts < 4:
+            attempts += 1
+            seconds = min(seconds, time.perf_counter() - started)
+            prepare()
+            continue
         return kills
 
 
@@ -159,11 +169,16 @@ def _dataset_trials(out: Path, count: int, rng: np.random.Generator,
         kills = mismatches = leftovers = 0
         for trial in range(count):
             folder = out / stage / str(trial)
-            if before in snapshots:
-                shutil.copytree(snapshots[before], folder)
-            elif before is not None:
-                _copy_made_by(reference, folder, before)
-            kills += killed_until_done(command(folder), seconds[stage], rng)
+
+            def prepare(folder: Path = folder, before: str | None = before) -> None:
+                shutil.rmtree(folder, ignore_errors=True)
+                if before in snapshots:
+                    shutil.copytree(snapshots[before], folder)
+                elif before is not None:
+                    _copy_made_by(reference, folder, before)
+
+            prepare()
+            kills += killed_until_done(command(folder), seconds[stage], rng, prepare=prepare)
             final = digest(folder)
             want = {k: v for k, v in expected.items() if _made_by(k, stage)}
             mismatches += final != want
@@ -187,7 +202,7 @@ def _reconstruct_trials(out: Path, count: int, rng: np.random.Generator) -> dict
     for trial in range(count):
         folder = out / "reconstruct" / str(trial)
         kills += killed_until_done(["reconstruct-dataset", "--source", str(source), "--out", str(folder), *RECONSTRUCT],
-                                   seconds, rng)
+                                   seconds, rng, prepare=lambda folder=folder: shutil.rmtree(folder, ignore_errors=True))
         mismatches += digest(folder) != expected
         leftovers += len(temporaries(folder))
     return {"trials": count, "kills": kills, "mismatches": mismatches, "temporary files left": leftovers}
@@ -209,7 +224,8 @@ def _train_trials(out: Path, count: int, rng: np.random.Generator) -> dict[str, 
     kills = 0
     for trial in range(count):
         shutil.rmtree(run_dir, ignore_errors=True)
-        kills += killed_until_done(train, train_seconds, rng, resume=run_dir / "checkpoints" / "last.ckpt")
+        kills += killed_until_done(train, train_seconds, rng, resume=run_dir / "checkpoints" / "last.ckpt",
+                                   prepare=lambda: shutil.rmtree(run_dir, ignore_errors=True))
         if not (run_dir / "weights.pt").is_file():
             raise RuntimeError("training finished without weights.pt")
     return {"trials": count, "kills": kills, "mismatches": 0, "temporary files left": 0}
