@@ -150,3 +150,27 @@ def test_resuming_with_another_seed_is_a_user_error(tmp_path):
     generate_dataset(tmp_path / "ds", GenerateConfig(count=1, seed=0, **FAST), progress=False)
     with pytest.raises(CoralmeterError, match="was generated with seed=0, not 1: use the same seed"):
         generate_dataset(tmp_path / "ds", GenerateConfig(count=1, seed=1, **FAST), progress=False)
+
+
+def test_a_time_limit_lists_the_corals_made_and_a_rerun_goes_on(tmp_path, caplog):
+    reference = tmp_path / "reference"
+    generate_dataset(reference, GenerateConfig(count=5, seed=8, **FAST), progress=False)
+    out = tmp_path / "limited"
+    generate_dataset(out, GenerateConfig(count=2, seed=8, **FAST), progress=False)
+    # 0 minutes: nothing new is started, the corals already made are listed
+    records = generate_dataset(out, GenerateConfig(count=5, seed=8, max_minutes=0, **FAST), progress=False)
+    assert [r.id for r in records] == ["coral_000000", "coral_000001"]
+    assert [r.id for r in Dataset(out).records()] == ["coral_000000", "coral_000001"]
+    assert not (out / "refused.json").exists() and not Dataset(out).mesh_path("coral_000002").exists()
+    assert "3 of 5 corals not made yet" in caplog.text
+    assert "max_minutes" not in json.loads(Dataset(out).json_path.read_text())["generator"]
+    # the rerun without a limit makes the rest, as an uninterrupted run would have
+    generate_dataset(out, GenerateConfig(count=5, seed=8, **FAST), progress=False)
+    assert digest(out) == digest(reference)
+
+
+@pytest.mark.parametrize("minutes", [-1.0, float("nan")])
+def test_a_negative_time_limit_is_refused(tmp_path, minutes):
+    with pytest.raises(CoralmeterError, match="--max-minutes must be 0 or more"):
+        generate_dataset(tmp_path / "ds", GenerateConfig(count=2, max_minutes=minutes, **FAST), progress=False)
+    assert not (tmp_path / "ds").exists()

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import logging
+import time
 from dataclasses import asdict
 from pathlib import Path
 
@@ -40,9 +41,12 @@ def _make(task: CoralTask) -> CoralRecord | dict[str, str]:
     """Generate, write (atomically) and describe one coral; an existing mesh is only read.
 
     A coral its backend refuses (an Infinigen mesh that no repair makes a trustworthy volume)
-    comes back as ``{"id", "morphology", "reason"}`` instead of a record.
+    comes back as ``{"id", "morphology", "reason"}`` instead of a record, one not started
+    because the task's deadline has passed as ``{"id", "skipped": True}``.
     """
     if not task.mesh_path.is_file():
+        if task.deadline is not None and time.time() >= task.deadline:
+            return {"id": task.coral_id, "skipped": True}
         try:
             coral = GENERATORS[task.generator]().generate(task.seed, task.morphology, task.resolution)
         except RefusedCoral as error:
@@ -78,9 +82,11 @@ def generate_dataset(out: Path, config: GenerateConfig, progress: bool = True) -
     """
     out = Path(out)
     generator = _check(out, config)
+    deadline = None if config.max_minutes is None else time.time() + 60.0 * config.max_minutes
     morphologies = tuple(config.morphologies) or generator.morphologies
     dataset = Dataset(out)
-    info = {"generator": asdict(config) | {"morphologies": list(morphologies)}}
+    recorded = {k: v for k, v in asdict(config).items() if k != "max_minutes"}  # a run's limit, not the dataset's
+    info = {"generator": recorded | {"morphologies": list(morphologies)}}
     previous = dataset.read_info().get("generator")
     count = config.count
     if previous is not None:
@@ -95,7 +101,7 @@ def generate_dataset(out: Path, config: GenerateConfig, progress: bool = True) -
     tasks = [
         CoralTask(dataset.mesh_path(coral_id(index)), coral_id(index), coral_seed(config.seed, index),
               morphologies[index % len(morphologies)], coral_split(config.seed, index), config.generator,
-              config.resolution)
+              config.resolution, deadline)
         for index in range(count)
     ]
     dataset.write_info(info)
@@ -105,7 +111,11 @@ def generate_dataset(out: Path, config: GenerateConfig, progress: bool = True) -
             if not (task.mesh_path.is_file() and task.coral_id in old_rows) and task.coral_id not in refused]
     made = run_tasks(_make, todo, workers=config.workers, launcher=config.launcher, description="generate",
                      log_dir=out / "submitit_logs", progress=progress)
-    refused.update({item["id"]: item for item in made if isinstance(item, dict)})
+    refused.update({item["id"]: item for item in made if isinstance(item, dict) and "reason" in item})
+    skipped = sum(1 for item in made if isinstance(item, dict) and item.get("skipped"))
+    if skipped:
+        log.warning("stopped after --max-minutes %g: %d of %d corals not made yet; run the same command again to "
+                    "make them", config.max_minutes, skipped, count)
     if refused:
         write_json(refused_path, sorted(refused.values(), key=lambda item: item["id"]))
         log.warning("%d corals refused by the %s backend (see %s)", len(refused), config.generator, refused_path)
@@ -131,6 +141,8 @@ def _check(out: Path, config: GenerateConfig) -> Generator:
         raise CoralmeterError(f"--count must be at least 1, got {config.count}")
     if config.resolution < 16:
         raise CoralmeterError(f"--resolution must be at least 16 cells, got {config.resolution}")
+    if config.max_minutes is not None and not config.max_minutes >= 0:
+        raise CoralmeterError(f"--max-minutes must be 0 or more (0: only list the corals made), got {config.max_minutes}")
     if config.workers < 1:
         raise CoralmeterError(f"--workers must be at least 1, got {config.workers}")
     if config.launcher not in LAUNCHERS:

@@ -26,6 +26,9 @@ class GenerateConfig:
     """Processes generating in parallel on this machine (launcher "local")."""
     launcher: str = "local"
     """"local" (process pool), "slurm" or "submitit-local" (submitit, see ``parallel.run_tasks``)."""
+    max_minutes: float | None = None
+    """Start no new coral after this many minutes: corals.csv then lists those made, and a rerun goes on
+    (Infinigen corals take minutes each); None = no limit, 0 = only list the corals already made."""
 
 
 @dataclass

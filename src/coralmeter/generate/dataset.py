@@ -60,3 +60,5 @@ class CoralTask:
     split: str
     generator: str
     resolution: int
+    deadline: float | None = None
+    """Wall-clock time (``time.time()``) after which the coral is not started."""
