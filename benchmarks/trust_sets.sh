@@ -11,12 +11,12 @@
 # capture named in the set's folder:
 #
 #   calibration (fit):   ref_train (15 train corals a form: the reference descriptors)
-#                        val_ring (the validation split), val_sphere, val_section80, val_ring8
-#                        (10 validation corals a form)
+#                        val_ring (the validation split), val_sphere, val_section80, val_ring8,
+#                        val_ring4 (10 validation corals a form)
 #                        inf_cal (Infinigen, factory seeds ≥ 10 000)
 #                        val_carve (10 validation corals a form, carve clouds: a forced extractor)
-#   evaluation (check):  test1250 (ring, as trained), test_sphere, test_section80, test_ring8
-#                        (10 test corals a form),
+#   evaluation (check):  test1250 (ring, as trained), test_sphere, test_section80, test_ring8,
+#                        test_ring4 (10 test corals a form),
 #                        inf_eval (Infinigen, factory seed 100), scans (the real scans)
 #
 # Every step resumes: run it again after an interruption.
@@ -39,12 +39,14 @@ build() {  # build NAME SOURCE SPLIT PER_FORM [render options...]
 build val_ring train1250 val 1000
 build ref_train train1250 train 15
 build val_ring8 train1250 val 10 --views 8
+build val_ring4 train1250 val 10 --views 4
 build val_section80 train1250 val 10 --layout section80
 build val_sphere train1250 val 10 --layout sphere
 "$python" "$here/subset_dataset.py" "$data/train1250" "$data/val_carve" --splits val --per-form 10
 "${coralmeter[@]}" render --dataset "$data/val_carve" "${as_trained[@]}" --workers "$workers"
 "${coralmeter[@]}" extract --dataset "$data/val_carve" --extractor carve --workers "$workers"
 build test_ring8 test1250 test 10 --views 8
+build test_ring4 test1250 test 10 --views 4
 build test_section80 test1250 test 10 --layout section80
 build test_sphere test1250 test 10 --layout sphere
 
