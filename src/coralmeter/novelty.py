@@ -10,7 +10,7 @@ prediction can be unlike the training set in:
   typical such distance among the training corals themselves, minus one (0 for a typical
   training coral, clipped at 0);
 * ``views``: ``log(trained views / views)`` when the capture has fewer views than the
-  training scenes (0 otherwise);
+  training scenes had at the fewest (their 5th percentile; 0 otherwise);
 * ``one_sided``: how much the cameras crowd to one side of the colony: the length of the
   mean of the horizontal unit vectors from the colony's centre to the cameras (0 for a full
   ring or sphere, 0.92 for an 80° arc, 1 for a single direction), beyond the training
@@ -56,7 +56,7 @@ class Novelty:
     Attributes:
         reference: (N, D) standardised descriptors of training corals.
         typical: median distance of a reference coral to its nearest reference corals.
-        trained_views: views of the training scenes.
+        trained_views: the fewest views of the training scenes (their 5th percentile).
         trained_one_sided: the training scenes' one-sidedness (their median).
         scale: per target, ``c``: the factor on the network's relative σ.
         weights: per target, one ``w_j`` per :data:`FEATURES`.

@@ -63,7 +63,8 @@ def reference_set(model: LoadedModel, dataset_root: str | Path, split: str = "tr
         raise CoralmeterError(f"{dataset_root} has {len(standard)} {split} corals with {model.recipe.extractor} "
                               f"clouds: a reference set needs more than {K_NEIGHBOURS} (hundreds are better; extract "
                               "the split first)")
-    return Novelty.from_reference(np.stack(standard), trained_views=int(np.median(views)),
+    # the fewest views the training saw (a twentieth of its scenes had as few or fewer): σ widens below them
+    return Novelty.from_reference(np.stack(standard), trained_views=int(np.percentile(views, 5)),
                                   trained_one_sided=float(np.median(sided)))
 
 
