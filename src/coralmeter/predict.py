@@ -13,6 +13,11 @@ from coralmeter.models.descriptors import DescriptorCache
 from coralmeter.trust import capture_warnings, result_warnings, warning
 from coralmeter.units import parse_length_cm
 
+SCALE_CONFLICT_SHARE = 0.02
+"""``max_dimension`` and a metric scene's own length differing by more than this share of the scene's give
+``scale_conflict``."""
+
+
 @dataclass
 class ScenePrediction:
     """The JSON contract of ``coralmeter predict --json`` (README, "Data formats")."""
@@ -53,7 +58,9 @@ def predict_scene(scene: str | Path, checkpoint: str | Path | None = None, extra
     """Extract a cloud from ``scene`` and predict; absolute units when a scale is known.
 
     The scale comes from ``max_dimension`` (the colony's real largest extent) or, failing
-    that, from a metric scene (``"scale": {"unit_cm": ...}`` in transforms.json). The
+    that, from a metric scene (``"scale": {"unit_cm": ...}`` in transforms.json); given both,
+    ``max_dimension`` is used, with a ``scale_conflict`` warning when the scene's own length
+    differs from it by more than :data:`SCALE_CONFLICT_SHARE`. The
     extractor runs with every option of the model's input recipe (e.g. the depth noise model),
     which ``extractor_options`` can override; the cloud is then checked against the recipe.
     The arguments and the scene are checked before the model is loaded.
@@ -96,8 +103,13 @@ def predict_scene(scene: str | Path, checkpoint: str | Path | None = None, extra
     normalised = predict_cloud(model, cloud, scene=scene_info, cache=_cache_for(cache_dir, Path(scene), extractor))
     predicted = time.perf_counter()
     warnings += result_warnings(recipe, scene_info, cloud, normalised, model.calibrated)
-    if length_cm is None and scene_info.unit_cm is not None:
-        length_cm = cloud.scale * scene_info.unit_cm
+    scene_length_cm = cloud.scale * scene_info.unit_cm if scene_info.unit_cm is not None else None
+    if length_cm is None:
+        length_cm = scene_length_cm
+    elif scene_length_cm is not None and abs(length_cm - scene_length_cm) > SCALE_CONFLICT_SHARE * scene_length_cm:
+        warnings.append(warning("scale_conflict", f"--max-dimension {length_cm:g} cm disagrees with the scene's own "
+                                                  f"scale (colony {scene_length_cm:.3g} cm across): the numbers use "
+                                                  "--max-dimension"))
     if length_cm is None:
         warnings.append(warning("scale_unknown", "no length given: the numbers are for the colony scaled to a largest "
                                                  "extent of 1; pass --max-dimension (e.g. 12.5cm) for cm³ and cm²"))

@@ -15,6 +15,7 @@ Each warning is ``{"code": ..., "message": ...}`` with a stable short code:
 | ``unfamiliar`` | the input is far from the training corals (descriptors, views), so σ was widened more than ×1.5 |
 | ``sigma_uncalibrated`` | the checkpoint's σ was never calibrated |
 | ``scale_unknown`` | no length was given: the answer is in normalised units |
+| ``scale_conflict`` | ``--max-dimension`` and the scene's own scale disagree by more than 2 %: the numbers use ``--max-dimension`` |
 
 A scene with fewer than :data:`MIN_VIEWS` views, or whose masks show the colony in none of
 them, is refused instead (:class:`~coralmeter.errors.CoralmeterError`).
