@@ -14,7 +14,7 @@ from coralmeter.io.scene import load_scene
 from coralmeter.recipe import capture_kind
 from coralmeter.reconstruct.photos import export_photos
 from coralmeter.reconstruct.pipeline import (
-    RECONSTRUCT_KEY, ReconstructOptions, default_scene_dir, is_photo_folder, reconstruct,
+    RECONSTRUCT_KEY, ReconstructOptions, default_scene_dir, is_photo_folder, reconstruct, register_photos,
 )
 from coralmeter.reconstruct.sfm import pose_errors
 from coralmeter.render import RenderConfig, render_scene
@@ -148,3 +148,129 @@ def test_refusals_are_one_line_and_leave_nothing_behind(rendered, tmp_path):
         reconstruct(one, tmp_path / "a")
     assert not (tmp_path / "a").exists()
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".a.")]
+
+
+PHOTO_SIZE = (160, 120)
+LENS = (0.02, -0.01, 0.001, -0.0005)
+
+
+def _given_camera_setup(tmp_path, monkeypatch) -> tuple[list, list[str]]:
+    """Four 160x120 noise photos with masks, their true cameras at that size (per photo intrinsics, off-centre
+    principal points), and stereo stubbed: given cameras need no SfM, and the intrinsics no depth maps."""
+    from PIL import Image
+
+    from coralmeter.io.scene import Camera
+    from coralmeter.reconstruct import pipeline
+    from coralmeter.render.cameras import look_at
+
+    def no_stereo(cameras, *_):
+        return [(np.zeros((c.height, c.width), np.float32), np.zeros((c.height, c.width), np.float32)) for c in cameras]
+
+    monkeypatch.setattr(pipeline, "_stereo", no_stereo)
+    rng = np.random.default_rng(0)
+    width, height = PHOTO_SIZE
+    (tmp_path / "photos").mkdir()
+    (tmp_path / "masks").mkdir()
+    names, cameras = [], []
+    for index in range(4):
+        azimuth = np.pi / 2 * index
+        eye = 1.6 * np.array([np.cos(azimuth) * np.cos(0.8), np.sin(azimuth) * np.cos(0.8), np.sin(0.8)])
+        cameras.append(Camera(width, height, 150.0 + 3 * index, 152.5 - index, 81.25 - index, 58.5 + 0.5 * index,
+                              look_at(eye, np.zeros(3))))
+        names.append(f"{index:03d}.png")
+        Image.fromarray(rng.integers(0, 255, (height, width, 3), dtype=np.uint8)).save(tmp_path / "photos" / names[-1])
+        mask = np.zeros((height, width), np.uint8)
+        mask[30:90, 40:120] = 255
+        Image.fromarray(mask).save(tmp_path / "masks" / names[-1])
+    return cameras, names
+
+
+def _at_size(camera, width: int, height: int):
+    """The camera as it is for an image of ``width`` x ``height`` pixels of the same view."""
+    from coralmeter.io.scene import Camera
+
+    sx, sy = width / camera.width, height / camera.height
+    return Camera(width, height, camera.fl_x * sx, camera.fl_y * sy, camera.cx * sx, camera.cy * sy,
+                  camera.camera_to_world)
+
+
+def _write_colmap_model(folder, cameras, names, size: tuple[int, int]) -> None:
+    """A COLMAP model (OPENCV cameras with ``LENS``, one per photo) of ``cameras`` made at ``size`` pixels."""
+    import pycolmap
+
+    from coralmeter.reconstruct.sfm import camera_to_opencv_pose
+
+    reconstruction = pycolmap.Reconstruction()
+    for index, (camera, name) in enumerate(zip(cameras, names), start=1):
+        model = _at_size(camera, *size)
+        reconstruction.add_camera_with_trivial_rig(pycolmap.Camera(
+            model="OPENCV", width=model.width, height=model.height, camera_id=index,
+            params=[model.fl_x, model.fl_y, model.cx, model.cy, *LENS]))
+        rotation, translation = camera_to_opencv_pose(camera)
+        reconstruction.add_image_with_trivial_frame(pycolmap.Image(name=name, camera_id=index, image_id=index),
+                                                    pycolmap.Rigid3d(np.hstack([rotation, translation[:, None]])))
+    folder.mkdir()
+    reconstruction.write(str(folder))
+
+
+def _assert_intrinsics(found, truth) -> None:
+    assert (found.width, found.height) == (truth.width, truth.height)
+    np.testing.assert_allclose([found.fl_x, found.fl_y, found.cx, found.cy], [truth.fl_x, truth.fl_y, truth.cx, truth.cy],
+                               rtol=1e-6)
+
+
+@pytest.mark.parametrize(("model_size", "max_image_size"), [
+    ((320, 240), 1024),  # the model made at twice the photos' size
+    ((160, 120), 80),  # photos scaled down to 80x60
+    ((320, 240), 80),  # both
+    ((321, 240), 1024),  # an aspect ratio 0.3 % off (a model of photos cropped by a pixel): scaled per axis
+])
+def test_colmap_model_cameras_are_scaled_to_the_photos_as_used(tmp_path, monkeypatch, model_size, max_image_size):
+    cameras, names = _given_camera_setup(tmp_path, monkeypatch)
+    _write_colmap_model(tmp_path / "model", cameras, names, model_size)
+    options = ReconstructOptions(colmap_model=tmp_path / "model", masks=tmp_path / "masks",
+                                 max_image_size=max_image_size)
+    used = (80, 60) if max_image_size == 80 else PHOTO_SIZE
+    truth = [_at_size(camera, *used) for camera in cameras]
+    registration = register_photos(tmp_path / "photos", options)
+    assert registration.result.report["mapper"] == "colmap-model"
+    for found, true in zip(registration.result.cameras, truth):
+        _assert_intrinsics(found, true)
+    assert registration.result.distortion == [pytest.approx(LENS, rel=1e-12)] * 4, "distortion is normalised: kept"
+    reconstruct(tmp_path / "photos", tmp_path / "scene", options)
+    scene = load_scene(tmp_path / "scene")
+    assert len(scene.frames) == 4
+    for frame, true in zip(scene.frames, truth):
+        _assert_intrinsics(frame.camera, true)
+        assert frame.load_image().shape == (used[1], used[0], 3)
+    errors = pose_errors([frame.camera for frame in scene.frames], cameras)
+    assert errors["rotation_deg_max"] < 1e-4 and errors["centre_max"] < 1e-6
+
+
+def test_colmap_model_of_another_aspect_ratio_is_refused_in_one_line(tmp_path, monkeypatch):
+    cameras, names = _given_camera_setup(tmp_path, monkeypatch)
+    _write_colmap_model(tmp_path / "model", cameras, names, (320, 200))
+    options = ReconstructOptions(colmap_model=tmp_path / "model", masks=tmp_path / "masks")
+    with pytest.raises(CoralmeterError, match=r"^--colmap-model .*model: the camera of 000.png is 320x200 pixels but "
+                                              r"the photo is 160x120, another aspect ratio .*: give cameras made "
+                                              r"from these photos$") as error:
+        reconstruct(tmp_path / "photos", tmp_path / "scene", options)
+    assert "\n" not in str(error.value) and not (tmp_path / "scene").exists()
+
+
+def test_transforms_json_cameras_are_scaled_to_the_photos_and_another_aspect_refused(tmp_path, monkeypatch):
+    from coralmeter.io.scene import write_transforms
+
+    cameras, names = _given_camera_setup(tmp_path, monkeypatch)
+    frames = [{"file_path": f"images/{name}"} for name in names]
+    write_transforms(tmp_path / "given", frames, [_at_size(camera, 320, 240) for camera in cameras])
+    options = ReconstructOptions(cameras=tmp_path / "given" / "transforms.json", masks=tmp_path / "masks",
+                                 max_image_size=80)
+    reconstruct(tmp_path / "photos", tmp_path / "scene", options)
+    for frame, camera in zip(load_scene(tmp_path / "scene").frames, cameras):
+        _assert_intrinsics(frame.camera, _at_size(camera, 80, 60))
+    write_transforms(tmp_path / "other", frames, [_at_size(camera, 320, 200) for camera in cameras])
+    with pytest.raises(CoralmeterError, match=r"^--cameras .*transforms.json: the camera of 000.png is 320x200 pixels "
+                                              r"but the photo is 160x120, another aspect ratio"):
+        reconstruct(tmp_path / "photos", tmp_path / "other_scene",
+                    ReconstructOptions(cameras=tmp_path / "other" / "transforms.json", masks=tmp_path / "masks"))

@@ -35,6 +35,10 @@ RECONSTRUCT_KEY = "coralmeter_reconstruct"
 
 STEREO_PRESETS: tuple[str, ...] = ("default", "fast")
 
+ASPECT_TOLERANCE = 0.01
+"""Given cameras (--colmap-model, --cameras) whose width/height differs from their photo's by more than this
+relative share are refused: they were made from other photos."""
+
 
 @dataclass
 class ReconstructOptions:
@@ -47,9 +51,11 @@ class ReconstructOptions:
     masks: Path | None = None
     """Folder of colony masks (PNG, white = colony), one per photo with the photo's name stem; else masks are made."""
     colmap_model: Path | None = None
-    """An existing COLMAP model folder (cameras, images, points3D) of these photos, used instead of running SfM."""
+    """An existing COLMAP model folder (cameras, images, points3D) of these photos, used instead of running SfM
+    (its cameras rescaled to the photos' size; a camera of another aspect ratio is refused)."""
     cameras: Path | None = None
-    """An existing transforms.json (nerfstudio, Metashape export) of these photos, used instead of running SfM."""
+    """An existing transforms.json (nerfstudio, Metashape export) of these photos, used instead of running SfM
+    (its cameras rescaled to the photos' size; a camera of another aspect ratio is refused)."""
     target: str | None = None
     """Scale target seen in the photos, e.g. aruco:4x4:5cm (dictionary and marker side)."""
     max_dimension: str | None = None
@@ -181,7 +187,7 @@ def register_photos(photos: str | Path, options: ReconstructOptions | None = Non
     seconds["masks"] = time.perf_counter() - mark
     mark = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="coralmeter-sfm-", dir=scratch) as work:
-        result = _cameras(Path(work), names, images, intrinsics, masks, options)
+        result = _cameras(Path(work), names, images, intrinsics, masks, options, photo_sizes)
     seconds["cameras"] = time.perf_counter() - mark
     return Registration(names, images, masks, mask_report, result, seconds, photo_sizes, scale_points)
 
@@ -377,11 +383,15 @@ def _given_or_backdrop_masks(photos_dir: Path, listed: list, images: list[np.nda
 
 
 def _cameras(scratch: Path, names: list[str], images: list[np.ndarray], intrinsics: list[Intrinsics | None],
-             masks: list[np.ndarray] | None, options: ReconstructOptions) -> SfmResult:
+             masks: list[np.ndarray] | None, options: ReconstructOptions,
+             photo_sizes: list[tuple[int, int]]) -> SfmResult:
     if options.colmap_model is not None:
-        return read_colmap_model(options.colmap_model, names)
+        given = read_colmap_model(options.colmap_model, names)
+        given.cameras = _fit_to_photos(given.cameras, names, photo_sizes, images,
+                                       f"--colmap-model {options.colmap_model}")
+        return given
     if options.cameras is not None:
-        given = _transforms_cameras(options.cameras, names, images)
+        given = _transforms_cameras(options.cameras, names, images, photo_sizes)
         if masks is None:
             # A natural background: GrabCut needs the colony's sparse points, which SfM finds.
             _with_sparse_points(given, _run_sfm(scratch, names, images, intrinsics, masks, options))
@@ -417,27 +427,54 @@ def _run_sfm(scratch: Path, names: list[str], images: list[np.ndarray], intrinsi
     return run_sfm(image_dir, names, intrinsics, scratch / "colmap", options.sfm, mask_dir=mask_dir)
 
 
-def _transforms_cameras(path: Path, names: list[str], images: list[np.ndarray]) -> SfmResult:
-    """Cameras of an existing transforms.json, matched to the photos by file name."""
+def _transforms_cameras(path: Path, names: list[str], images: list[np.ndarray],
+                        photo_sizes: list[tuple[int, int]]) -> SfmResult:
+    """Cameras of an existing transforms.json, matched to the photos by file name, at the photos' size as used."""
     scene = load_scene(Path(path).parent) if Path(path).name == "transforms.json" else None
     if scene is None:
         raise CoralmeterError(f"--cameras {path} must be a file named transforms.json")
     by_name = {frame.image_path.name: frame.camera for frame in scene.frames if frame.image_path is not None}
     by_stem = {Path(name).stem: camera for name, camera in by_name.items()}
-    cameras: list[Camera | None] = []
-    for name, image in zip(names, images):
-        camera = by_name.get(name) or by_stem.get(Path(name).stem)
-        if camera is not None and (camera.width, camera.height) != (image.shape[1], image.shape[0]):
-            sx, sy = image.shape[1] / camera.width, image.shape[0] / camera.height
-            camera = Camera(image.shape[1], image.shape[0], camera.fl_x * sx, camera.fl_y * sy, camera.cx * sx,
-                            camera.cy * sy, camera.camera_to_world)
-        cameras.append(camera)
+    cameras = _fit_to_photos([by_name.get(name) or by_stem.get(Path(name).stem) for name in names], names,
+                             photo_sizes, images, f"--cameras {path}")
     if not any(camera is not None for camera in cameras):
         raise CoralmeterError(f"--cameras {path} names none of the photos: its frames' file_path must end in the photos' names")
     report = {"mapper": "transforms.json", "registered": sum(c is not None for c in cameras), "photos": len(names),
               "missing_photos": [n for n, c in zip(names, cameras) if c is None], "unit_cm": scene.unit_cm}
     return SfmResult(cameras=cameras, distortion=[(0.0, 0.0, 0.0, 0.0)] * len(names), points=np.zeros((0, 3)),
                      report=report)
+
+
+def _fit_to_photos(cameras: list[Camera | None], names: list[str], photo_sizes: list[tuple[int, int]],
+                   images: list[np.ndarray], source: str) -> list[Camera | None]:
+    """Given cameras rescaled from their own image size to the photos' size as used (after ``max_image_size``).
+
+    Focal length and principal point scale with the width along x and the height along y (both
+    conventions put pixel 0 at the image's edge); lens distortion, in normalised coordinates,
+    does not change.
+
+    Args:
+        photo_sizes: each photo's full size (width, height), which the camera's shape must match.
+        source: the option the cameras come from, for errors.
+
+    Raises:
+        CoralmeterError: for a camera whose aspect ratio differs from its photo's by more than
+            :data:`ASPECT_TOLERANCE`: it was made from other (or cropped) photos.
+    """
+    fitted: list[Camera | None] = []
+    for camera, name, (photo_width, photo_height), image in zip(cameras, names, photo_sizes, images):
+        if camera is None:
+            fitted.append(None)
+            continue
+        if abs((camera.width / camera.height) / (photo_width / photo_height) - 1.0) > ASPECT_TOLERANCE:
+            raise CoralmeterError(f"{source}: the camera of {name} is {camera.width}x{camera.height} pixels but the "
+                                  f"photo is {photo_width}x{photo_height}, another aspect ratio (cameras of other or "
+                                  "cropped photos): give cameras made from these photos")
+        height, width = image.shape[:2]
+        sx, sy = width / camera.width, height / camera.height
+        fitted.append(Camera(width, height, camera.fl_x * sx, camera.fl_y * sy, camera.cx * sx, camera.cy * sy,
+                             camera.camera_to_world))
+    return fitted
 
 
 def _undistort(image: np.ndarray, camera: Camera, distortion: tuple[float, ...], nearest: bool = False) -> np.ndarray:

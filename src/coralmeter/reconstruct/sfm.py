@@ -449,6 +449,9 @@ def _cameras_from(reconstruction, names: list[str]) -> tuple[list[Camera | None]
 def read_colmap_model(model_dir: str | Path, names: list[str]) -> SfmResult:
     """Cameras from an existing COLMAP model folder (cameras/images/points3D .bin or .txt).
 
+    The cameras keep the model's own image size (each COLMAP camera's width and height), which
+    need not be the photos' size: `coralmeter.reconstruct.pipeline` rescales them to the photos.
+
     Raises:
         CoralmeterError: when the folder is not a COLMAP model or names none of the photos.
     """
