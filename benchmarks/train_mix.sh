@@ -24,13 +24,7 @@
 # are cached in 2 processes. With PRUNE_DEPTH=1 each part's depth maps are deleted once its
 # clouds are extracted (a 30-view scene's are 24 MB; training reads only the clouds, masks and
 # cameras): the parts then serve training only.
-set -euo pipefail
-data=${1:?give a data folder, e.g. /work/data}
-read -ra coralmeter <<< "${CORALMETER:-coralmeter}"
-python=${PYTHON:-python}
-workers=${WORKERS:-2}
-here=$(cd "$(dirname "$0")" && pwd)
-as_trained=(--width 512 --height 384 --no-rgb)
+source "$(dirname "$0")/common.sh" "$@"
 
 part() {  # part K NAME [render options...]
     local k=$1 name=$2

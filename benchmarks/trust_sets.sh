@@ -20,13 +20,8 @@
 #                        inf_eval (Infinigen, factory seed 100), scans (the real scans)
 #
 # Every step resumes: run it again after an interruption.
-set -euo pipefail
-data=${1:?give a data folder, e.g. /work/data}
-read -ra coralmeter <<< "${CORALMETER:-coralmeter}"
-python=${PYTHON:-python}
-workers=${WORKERS:-1}
-here=$(cd "$(dirname "$0")" && pwd)
-as_trained=(--width 512 --height 384 --no-rgb)
+default_workers=1
+source "$(dirname "$0")/common.sh" "$@"
 
 build() {  # build NAME SOURCE SPLIT PER_FORM [render options...]
     local name=$1 source=$2 split=$3 per_form=$4
