@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -23,6 +24,7 @@ def run_tasks(
     log_dir: str | Path | None = None,
     slurm: dict[str, Any] | None = None,
     progress: bool = True,
+    fresh_workers: bool = False,
 ) -> list[Any]:
     """Apply ``function`` to each item and return the results in item order.
 
@@ -36,6 +38,8 @@ def run_tasks(
         log_dir: where submitit writes its logs (default ``./submitit_logs``).
         slurm: extra ``update_parameters`` for the submitit executor (partition, timeout, ...).
         progress: show a progress bar.
+        fresh_workers: a new local worker process for every task (tasks that leave gigabytes
+            of memory behind, such as Infinigen's repairs, then hand it back each time).
     """
     items = list(items)
     if launcher not in LAUNCHERS:
@@ -51,7 +55,9 @@ def run_tasks(
             results[index] = function(item)
             bar.update()
     else:
-        with ProcessPoolExecutor(max_workers=min(workers, len(items)), initializer=_single_thread) as pool:
+        # one task a child needs the spawn start method: children start with a clean memory
+        recycle = {"max_tasks_per_child": 1, "mp_context": multiprocessing.get_context("spawn")} if fresh_workers else {}
+        with ProcessPoolExecutor(max_workers=min(workers, len(items)), initializer=_single_thread, **recycle) as pool:
             futures = {pool.submit(function, item): index for index, item in enumerate(items)}
             for future in as_completed(futures):
                 results[futures[future]] = future.result()

@@ -110,7 +110,8 @@ def generate_dataset(out: Path, config: GenerateConfig, progress: bool = True) -
     todo = [task for task in tasks
             if not (task.mesh_path.is_file() and task.coral_id in old_rows) and task.coral_id not in refused]
     made = run_tasks(_make, todo, workers=config.workers, launcher=config.launcher, description="generate",
-                     log_dir=out / "submitit_logs", progress=progress)
+                     log_dir=out / "submitit_logs", progress=progress,
+                     fresh_workers=getattr(generator, "fresh_workers", False))
     refused.update({item["id"]: item for item in made if isinstance(item, dict) and "reason" in item})
     skipped = sum(1 for item in made if isinstance(item, dict) and item.get("skipped"))
     if skipped:

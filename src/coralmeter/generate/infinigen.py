@@ -5,7 +5,9 @@ Infinigen runs in Blender's ``bpy`` and pins numpy < 2, trimesh < 3.23 and sciki
 0.20, which clash with coralmeter's own, so it lives in an environment of its own
 (``make infinigen-env`` builds ``.venv-infinigen``; ``CORALMETER_INFINIGEN_PYTHON`` names
 another interpreter). Each coral is spawned there by ``infinigen_worker.py`` as a raw mesh
-(0.5–8 M faces, often hundreds of overlapping, partly open bodies) and repaired here.
+(0.5–8 M faces, often hundreds of overlapping, partly open bodies), with vertex colours that
+imitate its material's where the worker can read them, and repaired here; the repaired mesh
+takes each colour from the nearest raw vertex.
 
 Factory seeds are ``INFINIGEN_TRAINING_SEEDS`` and up, so that corals made for training or
 validation never share a seed with the independent evaluation corals (seeds below it).
@@ -78,12 +80,16 @@ def spawn_raw(factory: str, factory_seed: int, out: Path, timeout_s: float = WOR
 class InfinigenGenerator:
     """Infinigen corals, as in the paper, made closed volumes; needs ``make infinigen-env``.
 
-    Infinigen's colours live in Blender shader nodes, not in vertex colours, so the meshes
-    come without colour (renders use the default coral colour).
+    Infinigen's colours live in Blender shader nodes; the worker imitates them in vertex
+    colours (``infinigen_worker.material_vertex_colours``: the Base Color's ramp and mix of
+    noises, with a numpy noise in place of Blender's). A coral whose material it cannot read
+    comes without colour (renders use the default coral colour).
     """
 
     name = "infinigen"
     morphologies = tuple(FACTORIES)
+    fresh_workers = True
+    """A new worker process per coral: a repair leaves several GB of memory behind in its process."""
 
     def __init__(self) -> None:
         infinigen_python()  # a missing environment is an error before any work, not a refused coral
@@ -100,7 +106,11 @@ class InfinigenGenerator:
         return self.generate_factory_seed(morphology, factory_seed)
 
     def generate_factory_seed(self, morphology: str, factory_seed: int) -> Coral:
-        """The coral of one factory seed, any seed (evaluation sets use seeds below ``INFINIGEN_TRAINING_SEEDS``)."""
+        """The coral of one factory seed, any seed (evaluation sets use seeds below ``INFINIGEN_TRAINING_SEEDS``).
+
+        Its mesh has the raw mesh's vertex colours (RGBA, each repaired vertex's from the nearest
+        raw vertex, see :func:`coralmeter.generate.repair.repair`), or none when the raw mesh had none.
+        """
         with tempfile.TemporaryDirectory(prefix="coralmeter-infinigen-") as folder:
             raw_path = spawn_raw(FACTORIES[morphology], factory_seed, Path(folder) / "raw.ply")
             raw = trimesh.load(raw_path, process=False)

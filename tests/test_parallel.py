@@ -1,0 +1,29 @@
+"""The local process pool: results in item order, and a fresh worker per task when asked."""
+
+import os
+
+import pytest
+
+from coralmeter.errors import CoralmeterError
+from coralmeter.parallel import run_tasks
+
+
+def pid_and_square(value: int) -> tuple[int, int]:
+    return os.getpid(), value * value
+
+
+@pytest.mark.parametrize("fresh", [False, True])
+def test_results_come_in_item_order(fresh):
+    results = run_tasks(pid_and_square, range(6), workers=2, progress=False, fresh_workers=fresh)
+    assert [square for _, square in results] == [v * v for v in range(6)]
+    pids = [pid for pid, _ in results]
+    assert os.getpid() not in pids
+    if fresh:  # every task in a process of its own, so its memory goes back when it ends
+        assert len(set(pids)) == 6
+    else:
+        assert len(set(pids)) <= 2
+
+
+def test_bad_workers_are_refused():
+    with pytest.raises(CoralmeterError, match="--workers must be at least 1"):
+        run_tasks(pid_and_square, [1], workers=0)
