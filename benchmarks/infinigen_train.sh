@@ -14,6 +14,9 @@
 #                        never trained on)
 #   DATA_DIR/inf_v0..3   the train and val corals again, in 4 parts that share no coral:
 #                        ring of 8, ring of 16, 16 views in an 80° section, 30 on a sphere
+#   DATA_DIR/inf_w0, w1  all train and val corals twice more: a ring of 30 with the field of
+#                        view drawn from 15-60°, and one with the cameras 1.6x further (so that
+#                        each Infinigen coral comes in four captures: a tenth of the training scenes)
 #   DATA_DIR/mix_inf     the mix of train_mix.sh plus these (validation: the four val sets
 #                        and inf_r30's val split), descriptors cached
 #
@@ -44,8 +47,10 @@ scene inf_v0 "train val" 0/4 --views 8
 scene inf_v1 "train val" 1/4 --views 16
 scene inf_v2 "train val" 2/4 --layout section80
 scene inf_v3 "train val" 3/4 --layout sphere
+scene inf_w0 "train val" 0/1 --fov-range-deg 15 60
+scene inf_w1 "train val" 0/1 --margin 1.6
 
 "$python" "$here/merge_datasets.py" "$data/mix_inf" "$data"/mix[0-7]_* "$data/newforms" \
-    "$data/inf_r30" "$data"/inf_v[0-3] \
+    "$data/inf_r30" "$data"/inf_v[0-3] "$data"/inf_w[01] \
     "$data/val_ring:val" "$data/val_ring8:val" "$data/val_section80:val" "$data/val_sphere:val"
 "$python" "$here/fill_descriptors.py" "$data/mix_inf" --preset cpu --workers "$workers"
