@@ -8,8 +8,10 @@ from coralmeter.cli import main
 from coralmeter.errors import CoralmeterError
 from coralmeter.generate.geometry import normalise
 from coralmeter.generate.importer import prepare_mesh
-from coralmeter.generate.repair import repair
+from coralmeter.generate.repair import nearest_vertex_colours, repair, vertex_colours_of
 from coralmeter.io.dataset import Dataset
+from coralmeter.render.base import RenderConfig
+from coralmeter.render.rasterise import vertex_colors
 
 
 def _normalised_volume_area(mesh: trimesh.Trimesh) -> tuple[float, float]:
@@ -116,3 +118,56 @@ def test_import_reports_the_repair(tmp_path, capsys):
     assert '"method": "union"' in info
     with pytest.raises(CoralmeterError, match="drop --no-repair"):
         prepare_mesh(path, repair_mesh=False)
+
+
+RED, BLUE = (200, 30, 30, 255), (30, 30, 200, 255)
+
+
+def _coloured_box(extents, centre, colour) -> trimesh.Trimesh:
+    box = trimesh.creation.box(extents).subdivide().subdivide().subdivide()  # vertices 1/8 of a side apart
+    box.apply_translation(centre)
+    box.visual.vertex_colors = np.tile(colour, (len(box.vertices), 1)).astype(np.uint8)
+    return box
+
+
+def test_each_repaired_vertex_takes_the_colour_of_the_body_it_lies_on():
+    red = _coloured_box((2.0, 1.0, 1.0), (0.0, 0.0, 0.0), RED)
+    blue = _coloured_box((1.0, 1.0, 2.0), (0.8, 0.0, 0.6), BLUE)
+    # a single triangle far out: a body no fan closes, dropped from the union, so that the result's
+    # box (and its normalisation) differs from the input's
+    speck = trimesh.Trimesh([[2.5, 0.0, 0.0], [2.51, 0.0, 0.0], [2.5, 0.01, 0.0]], [[0, 1, 2]], process=False)
+    speck.visual.vertex_colors = np.tile([0, 255, 0, 255], (3, 1)).astype(np.uint8)
+    raw = trimesh.util.concatenate([red, blue, speck])
+    mesh, report = repair(raw)
+    assert report.method == "union (1 broken bodies dropped, 0.00 % of the area)"
+    colours = vertex_colours_of(mesh)
+    assert colours.shape == (len(mesh.vertices), 4) and colours.dtype == np.uint8
+    # back to the input's units: the union spans x -1..1.3, y -0.5..0.5, z -0.5..1.6, longest side 2.3
+    points = mesh.vertices * 2.3 + [0.15, 0.0, 0.55]
+
+    def outside(point, centre, half):  # a box's distance function (exact on and near its faces)
+        return np.max(np.abs(point - centre) - half, axis=1)
+
+    on_red, on_blue = outside(points, [0, 0, 0], [1, 0.5, 0.5]), outside(points, [0.8, 0, 0.6], [0.5, 0.5, 1])
+    # at least 0.2 from the other box's surface, farther than any point is from its own box's vertices
+    red_only, blue_only = (np.abs(on_red) < 1e-6) & (on_blue > 0.2), (np.abs(on_blue) < 1e-6) & (on_red > 0.2)
+    assert red_only.sum() > 50 and blue_only.sum() > 50
+    assert (colours[red_only] == RED).all() and (colours[blue_only] == BLUE).all()
+    assert {tuple(c) for c in colours} == {RED, BLUE}
+
+
+def test_the_nearest_vertex_colours_equal_a_brute_force_search():
+    rng = np.random.default_rng(0)
+    vertices, points = rng.normal(size=(300, 3)), rng.normal(size=(200, 3))
+    colours = rng.integers(0, 256, size=(300, 4)).astype(np.uint8)
+    nearest = np.argmin(((points[:, None] - vertices[None]) ** 2).sum(axis=2), axis=1)
+    np.testing.assert_array_equal(nearest_vertex_colours(vertices, colours, points), colours[nearest])
+
+
+def test_a_mesh_without_colours_gives_a_repaired_mesh_without_colours():
+    a = trimesh.creation.box((2.0, 1.0, 1.0))
+    b = trimesh.creation.box((1.0, 1.0, 2.0))
+    b.apply_translation([0.8, 0.0, 0.6])
+    mesh, report = repair(trimesh.util.concatenate([a, b]))
+    assert report.method == "union" and vertex_colours_of(mesh) is None
+    assert (vertex_colors(mesh, RenderConfig().default_color) == RenderConfig().default_color).all()

@@ -21,7 +21,8 @@ voxel of the surface (thin sheets or open shells, which a wrap inflates to a vox
 thickness). Any result is refused when it disagrees with independent estimates of its own
 volume and area (lines cast through it; the share of random points inside it, which
 overlapping parts do not fool). Every result is reduced to a face budget (manifold3d's simplification) and
-the ground truth is that of the reduced mesh, the one that is rendered.
+the ground truth is that of the reduced mesh, the one that is rendered. A mesh with vertex colours
+passes them on: each vertex of the result takes the colour of the input's nearest vertex.
 """
 
 from __future__ import annotations
@@ -237,6 +238,29 @@ def _union(mesh: trimesh.Trimesh, label: np.ndarray, bodies: int) -> _Union | No
                   volume)
 
 
+def vertex_colours_of(mesh: trimesh.Trimesh) -> np.ndarray | None:
+    """The mesh's RGBA vertex colours (V, 4) uint8, or None when it has none (face colours or a texture count as none)."""
+    visual = mesh.visual
+    if getattr(visual, "kind", None) != "vertex":
+        return None
+    colours = np.asarray(visual.vertex_colors)
+    if colours.shape not in ((len(mesh.vertices), 3), (len(mesh.vertices), 4)):
+        return None
+    if colours.shape[1] == 3:
+        colours = np.c_[colours, np.full(len(colours), 255)]
+    return np.ascontiguousarray(colours, dtype=np.uint8)
+
+
+def nearest_vertex_colours(vertices: np.ndarray, colours: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """The colour of the vertex nearest each point.
+
+    Shape:
+        vertices: (V, 3); colours: (V, 4); points: (N, 3), in the vertices' frame; returns (N, 4).
+    """
+    _, nearest = cKDTree(vertices).query(points, workers=-1)
+    return colours[nearest]
+
+
 def monte_carlo_volume(mesh: trimesh.Trimesh, count: int = 200_000, seed: int = 0) -> tuple[float, float]:
     """Volume of a mesh from the share of uniform points of its bounding box inside it, and its standard error."""
     rng = np.random.default_rng(seed)
@@ -301,7 +325,8 @@ def repair(mesh: trimesh.Trimesh, max_faces: int = MAX_FACES, resolution: int | 
     """A normalised closed volume from ``mesh`` (normalised here), with what was done.
 
     Args:
-        mesh: any triangle mesh (vertices merged, degenerate faces removed).
+        mesh: any triangle mesh (vertices merged, degenerate faces removed); its vertex colours,
+            if any, are carried over (:func:`nearest_vertex_colours`), else the result has none.
         max_faces: face budget of the result.
         resolution: wrap grid cells along the longest side (default: from the mesh's detail).
         allow_repair: when False, a mesh that is not one closed volume is refused (only the
@@ -347,6 +372,11 @@ def repair(mesh: trimesh.Trimesh, max_faces: int = MAX_FACES, resolution: int | 
             if solid is None:
                 raise CoralmeterError("the watertight wrap is not a manifold (internal error): report the mesh")
             result = _from_manifold(solid, max_faces, tolerance, largest_only=True)
+    colours = vertex_colours_of(mesh)
+    if colours is not None and result is not mesh:
+        # before the result's own normalisation, while both are in the input's (normalised) frame:
+        # the result's box differs from the input's when bodies or stray shells were dropped
+        result.visual.vertex_colors = nearest_vertex_colours(mesh.vertices, colours, result.vertices)
     result = normalise(result)
     volume, area = float(result.volume), float(result.area)
     scan_volume, scan_area = scanline_estimates(result, directions=24, lines=160)
