@@ -152,6 +152,7 @@ def test_the_shipped_model_records_its_whole_recipe():
     from coralmeter.novelty import FEATURES
 
     novelty = model.novelty
-    assert novelty is not None and novelty.trained_views == 30 and len(novelty.reference) >= 100
+    # σ widens below the fewest views it trained on (rings of 8), not below the typical 30
+    assert novelty is not None and novelty.trained_views == 8 and len(novelty.reference) >= 100
     assert all(len(novelty.weights[t]) == len(FEATURES) for t in ("volume", "surface_area"))
     assert model.calibration == novelty.scale
