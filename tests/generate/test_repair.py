@@ -171,3 +171,20 @@ def test_a_mesh_without_colours_gives_a_repaired_mesh_without_colours():
     mesh, report = repair(trimesh.util.concatenate([a, b]))
     assert report.method == "union" and vertex_colours_of(mesh) is None
     assert (vertex_colors(mesh, RenderConfig().default_color) == RenderConfig().default_color).all()
+
+
+@pytest.mark.parametrize("inward", [False, True])
+def test_the_largest_shell_is_the_outer_one_whichever_way_the_faces_turn(inward):
+    from coralmeter.generate.field import largest_shell
+
+    outer = trimesh.creation.icosphere(subdivisions=3, radius=1.0)
+    void = trimesh.creation.icosphere(subdivisions=1, radius=0.3)
+    void.invert()  # a void inside the solid turns the other way
+    speck = trimesh.creation.icosphere(subdivisions=1, radius=0.01)
+    speck.apply_translation([3.0, 0.0, 0.0])
+    parts = trimesh.util.concatenate([speck, void, outer])
+    faces = parts.faces[:, ::-1] if inward else parts.faces  # marching cubes may orient every shell inwards
+    vertices, kept = largest_shell(np.asarray(parts.vertices), np.asarray(faces))
+    shell = trimesh.Trimesh(vertices, kept, process=False)
+    assert len(kept) == len(outer.faces)
+    assert abs(shell.volume) == pytest.approx(outer.volume)

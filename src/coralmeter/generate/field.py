@@ -224,15 +224,18 @@ def largest_shell(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, 
     """The connected shell of a closed mesh that encloses the largest volume, reindexed.
 
     Stray specks and internal voids are separate shells (voids enclose a negative volume), so
-    keeping this one leaves a single solid with its voids filled. Done here with a sparse
-    graph, because manifold3d's ``decompose`` is slow when noise leaves hundreds of specks.
+    keeping this one leaves a single solid with its voids filled. The largest is taken by
+    absolute volume, so that a surface oriented inwards (as marching cubes sometimes gives:
+    every shell's volume negative) keeps its outer shell, not its least negative speck. Done
+    here with a sparse graph, because manifold3d's ``decompose`` is slow when noise leaves
+    hundreds of specks.
     """
     shell, count = face_components(len(vertices), faces)
     if count == 1:
         return vertices, faces
     a, b, c = (vertices[faces[:, k]] for k in range(3))
     volume = np.bincount(shell, weights=np.einsum("ij,ij->i", a, np.cross(b, c)), minlength=count)
-    keep = faces[shell == volume.argmax()]
+    keep = faces[shell == np.abs(volume).argmax()]
     used, inverse = np.unique(keep, return_inverse=True)
     return vertices[used], inverse.reshape(keep.shape)
 
