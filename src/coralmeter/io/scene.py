@@ -59,6 +59,12 @@ class Camera:
     def position(self) -> np.ndarray:
         return self.camera_to_world[:3, 3].copy()
 
+    def resized(self, width: int, height: int) -> Camera:
+        """The camera of the same view with its image resampled to width x height pixels."""
+        sx, sy = width / self.width, height / self.height
+        return Camera(width=width, height=height, fl_x=self.fl_x * sx, fl_y=self.fl_y * sy,
+                      cx=self.cx * sx, cy=self.cy * sy, camera_to_world=self.camera_to_world)
+
     @property
     def fov_y_degrees(self) -> float:
         return float(np.degrees(2.0 * np.arctan(self.height / (2.0 * self.fl_y))))

@@ -365,17 +365,10 @@ def _level(camera: Camera, image: np.ndarray, mask: np.ndarray, downscale: int, 
         gray = F.interpolate(gray, size=(height, width), mode="area")
         mask_t = F.interpolate(mask_t, size=(height, width), mode="area")
     small_mask = mask_t[0, 0].numpy() >= 0.5
-    scaled = _scaled(camera, width, height)
+    scaled = camera.resized(width, height)
     margin = options.mask_margin * width / camera.width
     hull = ndimage.distance_transform_edt(~small_mask) <= margin if options.hull else np.ones_like(small_mask)
     return _Level(camera=scaled, gray=gray[0, 0], hull=torch.from_numpy(hull.astype(np.float32)), mask=small_mask)
-
-
-def _scaled(camera: Camera, width: int, height: int) -> Camera:
-    """The camera of the same view resampled to width x height pixels."""
-    sx, sy = width / camera.width, height / camera.height
-    return Camera(width=width, height=height, fl_x=camera.fl_x * sx, fl_y=camera.fl_y * sy,
-                  cx=camera.cx * sx, cy=camera.cy * sy, camera_to_world=camera.camera_to_world)
 
 
 def _lift(camera: Camera, u: np.ndarray, v: np.ndarray, z: np.ndarray) -> np.ndarray:

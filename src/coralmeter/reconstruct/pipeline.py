@@ -471,9 +471,7 @@ def _fit_to_photos(cameras: list[Camera | None], names: list[str], photo_sizes: 
                                   f"photo is {photo_width}x{photo_height}, another aspect ratio (cameras of other or "
                                   "cropped photos): give cameras made from these photos")
         height, width = image.shape[:2]
-        sx, sy = width / camera.width, height / camera.height
-        fitted.append(Camera(width, height, camera.fl_x * sx, camera.fl_y * sy, camera.cx * sx, camera.cy * sy,
-                             camera.camera_to_world))
+        fitted.append(camera.resized(width, height))
     return fitted
 
 
