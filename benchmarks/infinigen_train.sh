@@ -27,8 +27,10 @@ factories=(elkhorn brain cauliflower fan honeycomb leather star)
 
 # MAX_MINUTES: start no new coral after that long (the rest follows the corals made so far; run
 # the script again later to make more)
+# RETRY_REFUSED=1: try again the corals refused.json lists (after a repair fix)
 limit=()
 [ -n "${MAX_MINUTES:-}" ] && limit=(--max-minutes "$MAX_MINUTES")
+[ -n "${RETRY_REFUSED:-}" ] && limit+=(--retry-refused)
 "${coralmeter[@]}" generate --out "$data/inf_train" --count "${COUNT:-84}" --seed 1 --generator infinigen \
     --morphologies "${factories[@]}" --workers "$workers" "${limit[@]}"
 

@@ -1,6 +1,7 @@
 """The infinigen backend: a clear error without its environment; corals that are closed volumes where it exists,
 coloured like their Infinigen materials."""
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -15,6 +16,7 @@ from coralmeter.cli import main
 from coralmeter.errors import CoralmeterError, RefusedCoral
 from coralmeter.generate import GENERATORS, GenerateConfig, generate_dataset, infinigen
 from coralmeter.generate import infinigen_worker as worker
+from coralmeter.generate.base import Coral
 from coralmeter.generate.repair import vertex_colours_of
 from coralmeter.io.dataset import Dataset
 
@@ -64,6 +66,25 @@ def test_refused_corals_are_listed_and_not_tried_again(tmp_path, monkeypatch):
         ("coral_000000", "table", "thin sheets"), ("coral_000001", "leather", "thin sheets")]
     generate_dataset(tmp_path, config, progress=False)
     assert calls == ["table", "leather"]
+
+
+def test_refused_corals_are_tried_again_when_asked(tmp_path, monkeypatch):
+    fixed = {"leather": False}
+
+    def make(self, seed, morphology, resolution):
+        if not fixed[morphology]:
+            raise RefusedCoral(f"{morphology} not a manifold")
+        return Coral(trimesh.creation.box(), seed, morphology, {})
+
+    monkeypatch.setattr(infinigen.InfinigenGenerator, "__init__", lambda self: None)
+    monkeypatch.setattr(infinigen.InfinigenGenerator, "generate", make)
+    config = GenerateConfig(count=1, generator="infinigen", morphologies=("leather",))
+    assert generate_dataset(tmp_path, config, progress=False) == []
+    fixed["leather"] = True  # a newer repair makes it
+    assert generate_dataset(tmp_path, config, progress=False) == []  # still skipped without the flag
+    made = generate_dataset(tmp_path, dataclasses.replace(config, retry_refused=True), progress=False)
+    assert [r.id for r in made] == ["coral_000000"] and not (tmp_path / "refused.json").exists()
+    assert "retry_refused" not in json.loads((tmp_path / "dataset.json").read_text())["generator"]
 
 
 @needs_infinigen

@@ -65,7 +65,9 @@ def generate_dataset(out: Path, config: GenerateConfig, progress: bool = True) -
     Corals whose mesh.ply exists are kept (their rows in corals.csv are reused, or
     recomputed from the mesh), missing ones are generated, and corals.csv is rewritten with
     every row. Rows that other stages added (imported meshes) are kept as they are. Corals a
-    backend refuses are listed with the reason in ``refused.json`` and not tried again.
+    backend refuses are listed with the reason in ``refused.json`` and not tried again, unless
+    ``config.retry_refused``: a retried coral that is made leaves the list, one refused again gets
+    its new reason.
 
     Args:
         out: the dataset folder (created if missing).
@@ -85,7 +87,8 @@ def generate_dataset(out: Path, config: GenerateConfig, progress: bool = True) -
     deadline = None if config.max_minutes is None else time.time() + 60.0 * config.max_minutes
     morphologies = tuple(config.morphologies) or generator.morphologies
     dataset = Dataset(out)
-    recorded = {k: v for k, v in asdict(config).items() if k != "max_minutes"}  # a run's limit, not the dataset's
+    run_only = ("max_minutes", "retry_refused")  # how this run goes, not what the dataset is
+    recorded = {k: v for k, v in asdict(config).items() if k not in run_only}
     info = {"generator": recorded | {"morphologies": list(morphologies)}}
     previous = dataset.read_info().get("generator")
     count = config.count
@@ -108,11 +111,15 @@ def generate_dataset(out: Path, config: GenerateConfig, progress: bool = True) -
     refused_path = out / "refused.json"
     refused = {r["id"]: r for r in json.loads(refused_path.read_text())} if refused_path.is_file() else {}
     todo = [task for task in tasks
-            if not (task.mesh_path.is_file() and task.coral_id in old_rows) and task.coral_id not in refused]
+            if not (task.mesh_path.is_file() and task.coral_id in old_rows)
+            and (config.retry_refused or task.coral_id not in refused)]
     made = run_tasks(_make, todo, workers=config.workers, launcher=config.launcher, description="generate",
                      log_dir=out / "submitit_logs", progress=progress,
                      fresh_workers=getattr(generator, "fresh_workers", False))
     refused.update({item["id"]: item for item in made if isinstance(item, dict) and "reason" in item})
+    for record in made:
+        if isinstance(record, CoralRecord):
+            refused.pop(record.id, None)
     skipped = sum(1 for item in made if isinstance(item, dict) and item.get("skipped"))
     if skipped:
         log.warning("stopped after --max-minutes %g: %d of %d corals not made yet; run the same command again to "
@@ -120,6 +127,8 @@ def generate_dataset(out: Path, config: GenerateConfig, progress: bool = True) -
     if refused:
         write_json(refused_path, sorted(refused.values(), key=lambda item: item["id"]))
         log.warning("%d corals refused by the %s backend (see %s)", len(refused), config.generator, refused_path)
+    elif refused_path.is_file():
+        refused_path.unlink()  # every coral it listed was made on a retry
     records = {**old_rows, **{record.id: record for record in made if isinstance(record, CoralRecord)}}
     dataset.write_records(records.values())
     return [records[task.coral_id] for task in tasks if task.coral_id in records]

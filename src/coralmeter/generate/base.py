@@ -29,6 +29,9 @@ class GenerateConfig:
     max_minutes: float | None = None
     """Start no new coral after this many minutes: corals.csv then lists those made, and a rerun goes on
     (Infinigen corals take minutes each); None = no limit, 0 = only list the corals already made."""
+    retry_refused: bool = False
+    """Try again the corals refused.json lists (after an upgrade whose repair may now make them); without it they
+    are skipped."""
 
 
 @dataclass
