@@ -150,6 +150,22 @@ def test_refusals_are_one_line_and_leave_nothing_behind(rendered, tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".a.")]
 
 
+def test_a_scene_that_stereo_finds_no_depth_in_is_refused_with_what_to_do(tmp_path, monkeypatch):
+    from coralmeter.io.scene import write_transforms
+    from coralmeter.reconstruct import pipeline
+
+    cameras, names = _given_camera_setup(tmp_path, monkeypatch)
+    write_transforms(tmp_path / "given", [{"file_path": f"images/{name}"} for name in names], cameras)
+    monkeypatch.setattr(pipeline, "_stereo", lambda cameras, *_: [
+        (np.zeros((c.height, c.width), np.float32), np.zeros((c.height, c.width), np.float32)) for c in cameras])
+    options = ReconstructOptions(cameras=tmp_path / "given" / "transforms.json", masks=tmp_path / "masks")
+    with pytest.raises(CoralmeterError, match=r"^stereo found no depth on the colony in any of the 4 registered "
+                                              r"photos \(their masks cover 25.0-25.0 % of the image\): too few "
+                                              r"photos, or too far apart.*take 20 or more overlapping photos") as error:
+        reconstruct(tmp_path / "photos", tmp_path / "scene", options)
+    assert "\n" not in str(error.value) and not (tmp_path / "scene").exists()
+
+
 PHOTO_SIZE = (160, 120)
 LENS = (0.02, -0.01, 0.001, -0.0005)
 
@@ -163,8 +179,8 @@ def _given_camera_setup(tmp_path, monkeypatch) -> tuple[list, list[str]]:
     from coralmeter.reconstruct import pipeline
     from coralmeter.render.cameras import look_at
 
-    def no_stereo(cameras, *_):
-        return [(np.zeros((c.height, c.width), np.float32), np.zeros((c.height, c.width), np.float32)) for c in cameras]
+    def no_stereo(cameras, images, masks, *_):  # a depth of 1 on the colony
+        return [(m.astype(np.float32), m.astype(np.float32)) for m in masks]
 
     monkeypatch.setattr(pipeline, "_stereo", no_stereo)
     rng = np.random.default_rng(0)

@@ -256,6 +256,7 @@ def reconstruct(photos: str | Path, out: str | Path, options: ReconstructOptions
 
     mark = time.perf_counter()
     depths = _stereo(cameras, images, masks, points, options, progress)
+    _check_depths(depths, masks, [names[i] for i in keep])
     seconds["stereo"] = time.perf_counter() - mark
     report["steps"].append("stereo")
     steps.update()
@@ -500,6 +501,21 @@ def _check_masks(masks: list[np.ndarray], names: list[str]) -> None:
         raise CoralmeterError("no photo's mask finds the colony: give masks with --masks (white = colony)")
     if empty:
         logger.warning("the masks of %d photos find no colony: %s", len(empty), ", ".join(empty))
+
+
+def _check_depths(depths: list[tuple[np.ndarray, np.ndarray]], masks: list[np.ndarray], names: list[str]) -> None:
+    """Refuse a scene in which stereo found no depth on the colony: nothing could be measured from it."""
+    found = [bool(((depth > 0) & mask).any()) for (depth, _), mask in zip(depths, masks)]
+    if any(found):
+        if not all(found):
+            logger.warning("stereo found no depth on the colony in %d photos: %s", found.count(False),
+                           ", ".join(name for name, ok in zip(names, found) if not ok))
+        return
+    shares = [100.0 * float(mask.mean()) for mask in masks]
+    raise CoralmeterError(
+        f"stereo found no depth on the colony in any of the {len(names)} registered photos (their masks cover "
+        f"{min(shares):.1f}-{max(shares):.1f} % of the image): too few photos, or too far apart, for stereo: take 20 "
+        f"or more overlapping photos all around the colony (at most ~15° apart), or give masks with --masks")
 
 
 def _stereo(cameras: list[Camera], images: list[np.ndarray], masks: list[np.ndarray], points: np.ndarray,
