@@ -155,3 +155,18 @@ def test_ddp_on_two_cpu_processes(small_dataset, tmp_path):
     config.devices, config.accelerator, config.strategy, config.max_epochs = 2, "cpu", "ddp_spawn", 1
     result = train(small_dataset, tmp_path / "ddp", config, progress=False)
     assert result.weights.is_file()
+
+
+def test_train_ids_listed_twice_are_drawn_twice_an_epoch(small_dataset):
+    from coralmeter.inputs import PointSampling
+    from coralmeter.train.data import CoralPointDataset
+
+    ids = [r.id for r in Dataset(small_dataset).records("train")]
+    once = CoralPointDataset(small_dataset, "train", "depth", PointSampling(n_points=64), ids=ids[:2])
+    twice = CoralPointDataset(small_dataset, "train", "depth", PointSampling(n_points=64),
+                              ids=[ids[0], ids[1], ids[1], ids[1]])
+    assert len(once) == 2 and len(twice) == 4 and len(twice.records) == 2
+    drawn = [twice[i] for i in range(4)]
+    assert [item["id"] for item in drawn] == [ids[0], ids[1], ids[1], ids[1]]
+    assert not (drawn[1]["points"] == drawn[2]["points"]).all()  # each draw its own points
+    assert twice.target_medians() == once.target_medians()  # the prior is the corals', not the draws'

@@ -138,7 +138,8 @@ def _train_command(chosen: str) -> Callable[..., None]:
             out: the run folder.
             config: the training config.
             resume: a checkpoint (.ckpt) to continue from.
-            train_ids: a text file of coral ids (one a line) to train on instead of the whole train split.
+            train_ids: a text file of coral ids (one a line) to train on instead of the whole train split; an id
+                listed n times is drawn n times an epoch (oversampling a source).
             init_weights: start from this model's weights (fine-tuning; same preset), e.g. the shipped default.pt.
         """
         from coralmeter.train import train as run_training

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +39,7 @@ class CoralPointDataset(TorchDataset):
         self.dataset = Dataset(root).require()
         records = self.dataset.records(split)
         if ids is not None:
-            wanted = set(ids)
+            wanted = Counter(ids)
             records = [r for r in records if r.id in wanted]
         self.sampling, self.augment, self.seed, self.extractor = sampling, augment, seed, extractor
         self.records: list[CoralRecord] = []
@@ -72,16 +73,19 @@ class CoralPointDataset(TorchDataset):
             self.scenes.append(scene)
         if missing:
             log.warning("%d corals of split %s have no %s points; skipped", missing, split, extractor)
+        # An id listed n times is drawn n times an epoch (each time with its own points): oversampling.
+        self.order = [k for k, r in enumerate(self.records) for _ in range(wanted[r.id] if ids is not None else 1)]
         self.epoch = 0
 
     def __len__(self) -> int:
-        return len(self.records)
+        return len(self.order)
 
     def set_epoch(self, epoch: int) -> None:
         self.epoch = epoch
 
     def __getitem__(self, index: int) -> dict[str, torch.Tensor | str]:
         rng = np.random.default_rng([self.seed, self.epoch, index])
+        index = self.order[index]
         features = cloud_to_input(self.points[index], self.confidence[index], self.sampling.n_points, rng,
                                   self.sampling.use_confidence)
         if self.augment:

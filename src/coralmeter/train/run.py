@@ -121,7 +121,7 @@ def train(dataset_root: str | Path, out: str | Path, config: TrainConfig, resume
     rows = predict_split(model, dataset_root, "val", calibrated=False)
     model.calibration, model.calibrated = calibration_factors(rows), True
     write_predictions(out / "predictions_val.csv", rows, model.calibration)
-    model.trained_on = {"dataset": str(dataset_root), "train_corals": len(train_set), "val_corals": len(val_set),
+    model.trained_on = {"dataset": str(dataset_root), "train_corals": len(train_set.records), "val_corals": len(val_set),
                         "preset": config.preset, "epochs": trainer.current_epoch}
     _add_calibration(best, model.calibration, model.trained_on)
     export_weights(model, result.weights)
