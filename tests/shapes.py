@@ -21,3 +21,13 @@ def lobed_blob(seed: int = 0, lobes: int = 6, subdivisions: int = 4, squash: tup
         axis /= np.linalg.norm(axis)
         radius += rng.uniform(dent, bulge) * np.exp(-sharpness * (1.0 - directions @ axis))
     return normalise(trimesh.Trimesh(directions * radius[:, None] * np.array(squash), sphere.faces))
+
+
+def box_with_loose_sheets(count: int) -> trimesh.Trimesh:
+    """A closed box and ``count`` small open squares floating over it (polyps no repair closes)."""
+    parts = [trimesh.creation.box((1.0, 0.6, 0.5))]
+    for index in range(count):
+        x, y = -0.4 + 0.2 * (index % 5), -0.2 + 0.1 * (index // 5)
+        vertices = np.array([[x, y, 0.3], [x + 0.1, y, 0.3], [x + 0.1, y + 0.08, 0.32], [x, y + 0.08, 0.32]])
+        parts.append(trimesh.Trimesh(vertices, [[0, 1, 2], [0, 2, 3]], process=False))
+    return trimesh.util.concatenate(parts)

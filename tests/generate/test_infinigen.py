@@ -19,6 +19,7 @@ from coralmeter.generate import infinigen_worker as worker
 from coralmeter.generate.base import Coral
 from coralmeter.generate.repair import vertex_colours_of
 from coralmeter.io.dataset import Dataset
+from shapes import box_with_loose_sheets
 
 ENVIRONMENT = Path(os.environ.get("CORALMETER_INFINIGEN_PYTHON", Path(__file__).parents[2] / ".venv-infinigen/bin/python"))
 needs_infinigen = pytest.mark.skipif(not ENVIRONMENT.is_file(),
@@ -351,3 +352,15 @@ def test_the_worker_reads_infinigen_materials_in_blender(tmp_path):
         pairs = pairs[np.linalg.norm(vertices[pairs[:, 0]] - vertices[pairs[:, 1]], axis=1) > 0.6 * distance]
         correlation = [np.corrcoef(c[pairs[:, 0], 1], c[pairs[:, 1], 1])[0, 1] for c in (coral, blender)]
         assert correlation[0] == pytest.approx(correlation[1], abs=0.1)
+
+
+def test_a_coral_whose_loose_polyps_no_repair_closes_is_made_without_them(monkeypatch):
+    def spawn(factory, seed, out, timeout_s=0):
+        box_with_loose_sheets(20).export(out)
+        return out
+
+    monkeypatch.setattr(infinigen.InfinigenGenerator, "__init__", lambda self: None)
+    monkeypatch.setattr(infinigen, "spawn_raw", spawn)
+    coral = infinigen.InfinigenGenerator().generate_factory_seed("bush", 100)
+    assert coral.params["repair"]["method"] == "union (20 broken bodies dropped, 5.56 % of the area)"
+    assert coral.mesh.volume == pytest.approx(0.3, rel=1e-6)

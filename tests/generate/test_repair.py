@@ -12,6 +12,7 @@ from coralmeter.generate.repair import nearest_vertex_colours, repair, vertex_co
 from coralmeter.io.dataset import Dataset
 from coralmeter.render.base import RenderConfig
 from coralmeter.render.rasterise import vertex_colors
+from shapes import box_with_loose_sheets
 
 
 def _normalised_volume_area(mesh: trimesh.Trimesh) -> tuple[float, float]:
@@ -188,3 +189,13 @@ def test_the_largest_shell_is_the_outer_one_whichever_way_the_faces_turn(inward)
     shell = trimesh.Trimesh(vertices, kept, process=False)
     assert len(kept) == len(outer.faces)
     assert abs(shell.volume) == pytest.approx(outer.volume)
+
+
+def test_a_generated_coral_may_leave_out_more_broken_bodies_than_a_users_mesh():
+    mesh = box_with_loose_sheets(20)  # the squares hold 5.6 % of the area
+    kept, report = repair(mesh, max_dropped_area=0.25)
+    assert report.method == "union (20 broken bodies dropped, 5.56 % of the area)"
+    assert kept.is_volume and kept.volume == pytest.approx(0.3, rel=1e-6) and kept.area == pytest.approx(2.8, rel=1e-6)
+    # a user's mesh: 5.6 % of its surface is not left out; the whole is wrapped instead
+    _, wrapped = repair(mesh)
+    assert wrapped.method == "wrap"

@@ -37,6 +37,11 @@ FACTORIES = {
 INFINIGEN_TRAINING_SEEDS = 10_000
 """Generated Infinigen corals take factory seeds from here up; lower ones are kept for evaluation."""
 WORKER_TIMEOUT_S = 900
+MAX_DROPPED_AREA = 0.2
+"""The share of a coral's surface that broken loose bodies may hold and be left out of its union.
+Bush, twig and table corals carry hundreds of polyps of ~200 faces, closed but with edges of 3-6
+faces, that neither a cap nor a wrap of their own closes: 11-15 % of the area, well under 1 % of
+the volume. Left out, the coral is the rest, and its ground truth is that of the mesh rendered."""
 _WORKER = Path(__file__).with_name("infinigen_worker.py")
 
 
@@ -117,7 +122,7 @@ class InfinigenGenerator:
         raw.merge_vertices()
         raw.update_faces(raw.nondegenerate_faces())
         try:
-            mesh, report = repair(raw)
+            mesh, report = repair(raw, max_dropped_area=MAX_DROPPED_AREA)
         except CoralmeterError as error:
             raise RefusedCoral(f"Infinigen {morphology} (factory seed {factory_seed}) cannot be made a trustworthy "
                                   f"volume: {error}") from error

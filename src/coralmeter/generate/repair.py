@@ -190,12 +190,12 @@ class _Union:
     volume: float
 
 
-def _union(mesh: trimesh.Trimesh, label: np.ndarray, bodies: int) -> _Union | None:
+def _union(mesh: trimesh.Trimesh, label: np.ndarray, bodies: int, max_dropped_area: float) -> _Union | None:
     """The exact union of the mesh's bodies, each open one closed by fans across its holes.
 
     A body that no fan closes into a manifold (its surface touches itself) is wrapped on a grid
     of its own; bodies that not even that closes are dropped when together they hold at most
-    :data:`MAX_DROPPED_AREA` of the surface; otherwise there is no union (None) and the caller
+    ``max_dropped_area`` of the surface; otherwise there is no union (None) and the caller
     wraps the whole mesh.
     """
     solids, capped, wrapped, dropped, dropped_area, volume = [], 0, 0, 0, 0.0, 0.0
@@ -232,7 +232,7 @@ def _union(mesh: trimesh.Trimesh, label: np.ndarray, bodies: int) -> _Union | No
         solids.append(solid)
         volume += float(abs(closed.volume))
     share = dropped_area / float(mesh.area)
-    if not solids or share > MAX_DROPPED_AREA:
+    if not solids or share > max_dropped_area:
         return None
     return _Union(manifold3d.Manifold.batch_boolean(solids, manifold3d.OpType.Add), capped, wrapped, dropped, share,
                   volume)
@@ -321,7 +321,7 @@ def wrap(mesh: trimesh.Trimesh, resolution: int, seed: int = 0) -> tuple[trimesh
 
 
 def repair(mesh: trimesh.Trimesh, max_faces: int = MAX_FACES, resolution: int | None = None,
-           allow_repair: bool = True) -> tuple[trimesh.Trimesh, RepairReport]:
+           allow_repair: bool = True, max_dropped_area: float = MAX_DROPPED_AREA) -> tuple[trimesh.Trimesh, RepairReport]:
     """A normalised closed volume from ``mesh`` (normalised here), with what was done.
 
     Args:
@@ -331,6 +331,10 @@ def repair(mesh: trimesh.Trimesh, max_faces: int = MAX_FACES, resolution: int | 
         resolution: wrap grid cells along the longest side (default: from the mesh's detail).
         allow_repair: when False, a mesh that is not one closed volume is refused (only the
             face budget is applied).
+        max_dropped_area: the largest share of the surface that broken loose bodies (ones that
+            neither a cap nor a wrap of their own closes) may hold and be left out of the union.
+            A user's mesh keeps :data:`MAX_DROPPED_AREA`; a generated coral, whose ground truth is
+            that of the mesh rendered, may leave out more (``generate.infinigen``).
 
     Raises:
         CoralmeterError: for a mesh that no step makes a trustworthy volume, with the reason.
@@ -352,7 +356,7 @@ def repair(mesh: trimesh.Trimesh, max_faces: int = MAX_FACES, resolution: int | 
         raise CoralmeterError(f"the mesh is not one closed volume ({bodies} bodies, {open_bodies} open, "
                               f"{int((counts > 2).sum())} edges shared by more than two faces)")
     else:
-        union = _union(mesh, label, bodies)
+        union = _union(mesh, label, bodies, max_dropped_area)
         if union is not None:
             notes = [f"{union.capped} bodies capped"] * bool(union.capped) + [
                 f"{union.wrapped} bodies wrapped"] * bool(union.wrapped) + [
