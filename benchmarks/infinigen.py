@@ -63,7 +63,11 @@ def main() -> None:
     jobs = [(form, args.seed + k, str(args.out), args.predict) for form in args.factories for k in range(args.per_factory)]
     with ProcessPoolExecutor(args.workers) as pool:
         rows = list(pool.map(_one, jobs))
-    (args.out / "report.json").write_text(json.dumps(rows, indent=2))
+    # a run of some factories replaces their rows of an earlier run's report, keeping the others
+    report = args.out / "report.json"
+    earlier = json.loads(report.read_text()) if report.is_file() else []
+    done = {(r["form"], r["seed"]) for r in rows}
+    report.write_text(json.dumps([r for r in earlier if (r["form"], r["seed"]) not in done] + rows, indent=2))
     print("| form | seed | s | faces in → out | outcome | volume (scanline, inside) | area (scanline) |")
     print("|---|---|---|---|---|---|---|")
     for r in rows:
