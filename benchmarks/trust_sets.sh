@@ -47,9 +47,12 @@ build test_sphere test1250 test 10 --layout sphere
 
 if [ -d "$data/infinigen_eval" ]; then
     shopt -s nullglob
-    meshes=("$data"/infinigen_eval/*.ply)
-    if [ ! -f "$data/inf_eval/corals.csv" ] && [ ${#meshes[@]} -gt 0 ]; then
-        "${coralmeter[@]}" import-mesh "${meshes[@]}" --dataset "$data/inf_eval"
+    new=()  # the meshes not imported yet (ids are import_<name>_<hash>)
+    for mesh in "$data"/infinigen_eval/*.ply; do
+        grep -q "^import_$(basename "$mesh" .ply)_" "$data/inf_eval/corals.csv" 2>/dev/null || new+=("$mesh")
+    done
+    if [ ${#new[@]} -gt 0 ]; then
+        "${coralmeter[@]}" import-mesh "${new[@]}" --dataset "$data/inf_eval"
     fi
     if [ -d "$data/inf_eval" ]; then
         "${coralmeter[@]}" render --dataset "$data/inf_eval" "${as_trained[@]}" --workers "$workers"
