@@ -24,6 +24,14 @@ def test_results_come_in_item_order(fresh):
         assert len(set(pids)) <= 2
 
 
+def test_one_worker_still_gets_a_fresh_process_per_task_when_asked():
+    results = run_tasks(pid_and_square, range(3), workers=1, progress=False, fresh_workers=True)
+    pids = [pid for pid, _ in results]
+    assert [square for _, square in results] == [0, 1, 4]
+    assert os.getpid() not in pids and len(set(pids)) == 3
+    assert {pid for pid, _ in run_tasks(pid_and_square, range(3), workers=1, progress=False)} == {os.getpid()}
+
+
 def test_bad_workers_are_refused():
     with pytest.raises(CoralmeterError, match="--workers must be at least 1"):
         run_tasks(pid_and_square, [1], workers=0)

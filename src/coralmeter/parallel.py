@@ -50,7 +50,7 @@ def run_tasks(
         return _run_submitit(function, items, launcher, description, log_dir, slurm or {}, progress)
     bar = tqdm(total=len(items), desc=description, disable=not progress or not items, unit="coral")
     results: list[Any] = [None] * len(items)
-    if workers == 1 or len(items) <= 1:
+    if (workers == 1 and not fresh_workers) or len(items) <= 1:
         for index, item in enumerate(items):
             results[index] = function(item)
             bar.update()
