@@ -28,6 +28,7 @@ from coralmeter.evaluate.metrics import regression_metrics
 from coralmeter.evaluate.predictions import predict_split, write_predictions
 from coralmeter.inference import load_model
 from coralmeter.inputs import TARGETS
+from coralmeter.io.dataset import Dataset
 
 
 def _parse(item: str) -> tuple[str, Path, str]:
@@ -70,9 +71,16 @@ def main() -> None:
         options = {k: float(v) for k, v in (pair.split("=") for pair in given.split(",") if pair)}
         columns.append((name, (name, options)))
     results: dict[str, dict[str, list[dict]]] = {}
+    sets = []
+    for item in args.sets:
+        name, root, split = _parse(item)
+        if not Dataset(root).records(split):
+            print(f"{name}: {root} has no {split} corals; left out")
+            continue
+        sets.append(item)
     for label, what in columns:
         model = None
-        for item in args.sets:
+        for item in sets:
             name, root, split = _parse(item)
             path = args.out / label / name / "predictions.csv"
             if not path.is_file():
