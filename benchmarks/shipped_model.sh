@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The shipped models of 0.8.0, from the data to the two weights files.
+# The shipped models of 0.9.0, from the data to the two weights files.
 #
 #   bash benchmarks/shipped_model.sh DATA_DIR
 #
