@@ -12,8 +12,9 @@ are exported (EXIF focal lengths only) and:
 2. reconstructed in full from all photos (SfM, masks, stereo, marker scale): mask IoU against
    the true masks, stereo depth error against the true depth (in the reconstruction's units,
    through the alignment's scale), scale error;
-3. extracted and predicted (the photo model, chosen by capture kind) beside the rendered-depth
-   path on the same colony's rendered scene (the shipped rendered-depth model).
+3. extracted and predicted (the photo model, chosen by capture kind, or ``--photo-model``)
+   beside the rendered-depth path on the same colony's rendered scene (the shipped
+   rendered-depth model).
 
 Writes OUT/<id>/ (photos, scene) and OUT/results.csv; prints per-form tables (markdown).
 Steps 1-2 are one task per coral (OUT/<id>/rows.json): an interrupted run resumes, and a
@@ -133,12 +134,14 @@ def _evaluate(task: tuple[str, str, str, dict, list[int], str]) -> list[dict]:
     return rows
 
 
-def _predict(rows: list[dict], dataset: Dataset, out: Path, marker_cm: float) -> None:
-    """Volume and area of every reconstructed colony (the model its capture kind picks), beside the rendered-depth path."""
+def _predict(rows: list[dict], dataset: Dataset, out: Path, marker_cm: float, photo_checkpoint: Path | None = None) -> None:
+    """Volume and area of every reconstructed colony (the model its capture kind picks, or the one given),
+    beside the rendered-depth path."""
     from coralmeter.inference import default_checkpoint, load_model
     from coralmeter.predict import predict_scene
 
-    photo_model, render_model = load_model(default_checkpoint("photos")), load_model(default_checkpoint("rendered"))
+    photo_model = load_model(photo_checkpoint or default_checkpoint("photos"))
+    render_model = load_model(default_checkpoint("rendered"))
     records = {record.id: record for record in dataset.records()}
     for row in rows:
         scene_dir = out / row["id"] / "scene"
@@ -218,6 +221,7 @@ def main() -> None:
     parser.add_argument("--marker-cm", type=float, default=3.0, help="what the rendered marker's side stands for")
     parser.add_argument("--limit", type=int, default=0)
     parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--photo-model", type=Path, help="the photo model to measure (default: the shipped photos.pt)")
     args = parser.parse_args()
     dataset = Dataset(args.source).require()
     args.out.mkdir(parents=True, exist_ok=True)
@@ -237,7 +241,7 @@ def main() -> None:
         done += rows
     for row in done:
         row["views"] = int(row["views"])
-    _predict(done, dataset, args.out, args.marker_cm)
+    _predict(done, dataset, args.out, args.marker_cm, args.photo_model)
     with open(results_path, "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=FIELDS)
         writer.writeheader()
