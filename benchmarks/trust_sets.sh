@@ -17,7 +17,8 @@
 #                        val_carve (10 validation corals a form, carve clouds: a forced extractor)
 #   evaluation (check):  test1250 (ring, as trained), test_sphere, test_section80, test_ring8,
 #                        test_ring4 (10 test corals a form),
-#                        inf_eval (Infinigen, factory seed 100), scans (the real scans)
+#                        inf_eval (Infinigen, factory seed 100), scans (the real scans:
+#                        import-mesh --cap-base of SCANS, default ../shared/data/real_scans)
 #
 # Every step resumes: run it again after an interruption.
 default_workers=1
@@ -62,4 +63,12 @@ fi
 if [ -f "$data/inf_cal/corals.csv" ]; then
     "${coralmeter[@]}" render --dataset "$data/inf_cal" "${as_trained[@]}" --workers "$workers"
     "${coralmeter[@]}" extract --dataset "$data/inf_cal" --extractor depth --noise --workers "$workers"
+fi
+scans=${SCANS:-$here/../../shared/data/real_scans}
+if [ ! -f "$data/scans/corals.csv" ] && compgen -G "$scans/*.ply" > /dev/null; then
+    "${coralmeter[@]}" import-mesh "$scans"/*.ply --dataset "$data/scans" --cap-base
+fi
+if [ -f "$data/scans/corals.csv" ]; then
+    "${coralmeter[@]}" render --dataset "$data/scans" "${as_trained[@]}" --workers "$workers"
+    "${coralmeter[@]}" extract --dataset "$data/scans" --extractor depth --noise --workers "$workers"
 fi

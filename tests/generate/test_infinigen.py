@@ -26,6 +26,12 @@ needs_infinigen = pytest.mark.skipif(not ENVIRONMENT.is_file(),
                                      reason="Infinigen's environment is not built ('make infinigen-env')")
 
 
+@pytest.fixture
+def in_process(monkeypatch):
+    """Generation in this process: the backend's fresh (spawned) workers would not see the test's monkeypatches."""
+    monkeypatch.setattr(infinigen.InfinigenGenerator, "fresh_workers", False)
+
+
 def test_a_missing_environment_says_how_to_build_it(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("CORALMETER_INFINIGEN_PYTHON", str(tmp_path / "none" / "python"))
     with pytest.raises(CoralmeterError, match="make infinigen-env"):
@@ -51,7 +57,7 @@ def test_every_factory_is_a_growth_form_and_unknown_ones_are_refused(monkeypatch
         infinigen.InfinigenGenerator().generate(0, "kelp", 128)
 
 
-def test_refused_corals_are_listed_and_not_tried_again(tmp_path, monkeypatch):
+def test_refused_corals_are_listed_and_not_tried_again(tmp_path, monkeypatch, in_process):
     calls = []
 
     def refuse(self, seed, morphology, resolution):
@@ -69,7 +75,7 @@ def test_refused_corals_are_listed_and_not_tried_again(tmp_path, monkeypatch):
     assert calls == ["table", "leather"]
 
 
-def test_refused_corals_are_tried_again_when_asked(tmp_path, monkeypatch):
+def test_refused_corals_are_tried_again_when_asked(tmp_path, monkeypatch, in_process):
     fixed = {"leather": False}
 
     def make(self, seed, morphology, resolution):
@@ -169,7 +175,7 @@ def test_the_worker_writes_blenders_linear_colours_as_srgb_bytes():
                                   [[0, 10, 89, 255], [124, 188, 255, 255], [0, 255, 160, 255]])
 
 
-def test_the_raw_meshs_colours_reach_the_datasets_mesh(tmp_path, monkeypatch):
+def test_the_raw_meshs_colours_reach_the_datasets_mesh(tmp_path, monkeypatch, in_process):
     def spawn(factory, factory_seed, out, timeout_s=0):
         red = trimesh.creation.box((2.0, 1.0, 1.0)).subdivide().subdivide()
         blue = trimesh.creation.box((1.0, 1.0, 2.0)).subdivide().subdivide()
