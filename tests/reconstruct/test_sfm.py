@@ -9,7 +9,7 @@ from coralmeter.errors import CoralmeterError
 from coralmeter.io.scene import Camera
 from coralmeter.reconstruct.sfm import (
     SCENE_CAMERA_DISTANCE, Intrinsics, SfmOptions, align_to_scene, camera_to_opencv_pose, convergence_point,
-    opencv_pose_to_camera, pose_errors, up_direction,
+    _model_summary, _usable, opencv_pose_to_camera, pose_errors, up_direction,
 )
 from coralmeter.render.cameras import look_at
 
@@ -113,3 +113,41 @@ def test_options_refuse_unknown_choices():
         SfmOptions(camera_model="FISHEYE").validate()
     with pytest.raises(CoralmeterError, match="max_reprojection_px"):
         SfmOptions(max_reprojection_px=0).validate()
+
+
+class _Image:
+    def __init__(self, name: str, observations: int, has_pose: bool = True):
+        self.name, self.has_pose, self._observations = name, has_pose, observations
+
+    def get_observation_points2D(self):
+        return [object()] * self._observations
+
+
+class _Model:
+    """The part of a pycolmap reconstruction that the model checks read."""
+
+    def __init__(self, images: list[_Image], points: int, reprojection_px: float):
+        self.images = dict(enumerate(images))
+        self._points, self._reprojection = points, reprojection_px
+
+    def num_points3D(self):
+        return self._points
+
+    def compute_mean_reprojection_error(self):
+        return self._reprojection
+
+
+def test_photos_a_model_barely_observes_are_not_registered_and_a_model_of_a_point_is_refused():
+    names = [f"{i:03d}.jpg" for i in range(8)]
+    # What global mapping gave for 8 photos of a tabular colony: 4 posed photos, 1 point, 0 px.
+    degenerate = _Model([_Image(n, k) for n, k in zip(names[:4], (1, 1, 0, 1))], points=1, reprojection_px=0.0)
+    options = SfmOptions()
+    summary = _model_summary(degenerate, names, options.min_photo_points)
+    assert summary["registered"] == 0 and summary["weak_photos"] == names[:4]
+    assert _usable(summary, options) == "registers only 0 photos (4 more posed, each observing fewer than 15 of its 1 points)"
+    # A sound model keeps every photo tied to its points and leaves out only the loose one.
+    sound = _Model([_Image(n, 300) for n in names[:7]] + [_Image(names[7], 3)], points=850, reprojection_px=0.2)
+    summary = _model_summary(sound, names, options.min_photo_points)
+    assert summary["registered"] == 7 and summary["missing_photos"] == [names[7]] and _usable(summary, options) is None
+    with pytest.raises(CoralmeterError, match="min_photo_points"):
+        SfmOptions(min_photo_points=-1).validate()

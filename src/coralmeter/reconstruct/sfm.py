@@ -57,6 +57,9 @@ class SfmOptions:
     """A model whose mean reprojection error is larger is refused (mirrored or broken models show ~1 px and more)."""
     min_registered: int = 3
     """Fewest photos a usable model registers."""
+    min_photo_points: int = 15
+    """A photo observing fewer of its model's points is left unregistered: nothing ties its pose to the colony
+    (global mapping places such photos from their rotations alone, in models of a point or two)."""
     seed: int = 0
     """Random seed of COLMAP's estimators."""
 
@@ -70,8 +73,9 @@ class SfmOptions:
             if getattr(self, name) not in choices:
                 raise CoralmeterError(f"--{name.replace('_', '-')} {getattr(self, name)!r} is unknown: choose one of "
                                       f"{', '.join(choices)}")
-        if self.ring_overlap < 1 or self.max_features < 64 or self.min_registered < 2:
-            raise CoralmeterError("ring_overlap must be >= 1, max_features >= 64 and min_registered >= 2")
+        if self.ring_overlap < 1 or self.max_features < 64 or self.min_registered < 2 or self.min_photo_points < 0:
+            raise CoralmeterError("ring_overlap must be >= 1, max_features >= 64, min_registered >= 2 "
+                                  "and min_photo_points >= 0")
         if not self.max_reprojection_px > 0:
             raise CoralmeterError(f"max_reprojection_px must be positive, got {self.max_reprojection_px}")
         return self
@@ -238,10 +242,15 @@ def _pairs_file(names: list[str], overlap: int, path: Path) -> Path:
     return path
 
 
-def _model_summary(reconstruction, names: list[str]) -> dict[str, Any]:
-    registered = sorted(image.name for image in reconstruction.images.values() if image.has_pose)
+def _model_summary(reconstruction, names: list[str], min_photo_points: int = 0) -> dict[str, Any]:
+    """Registered photos (those with a pose that observe at least ``min_photo_points`` of the model's
+    points), the model's points and reprojection error; ``weak_photos``: posed photos left out."""
+    observed = {image.name: sum(1 for _ in image.get_observation_points2D())
+                for image in reconstruction.images.values() if image.has_pose}
+    registered = sorted(name for name, count in observed.items() if count >= min_photo_points)
     return {
         "registered": len(registered), "registered_photos": registered,
+        "weak_photos": sorted(set(observed) - set(registered)),
         "points": int(reconstruction.num_points3D()),
         "reprojection_px": float(reconstruction.compute_mean_reprojection_error()),
         "missing_photos": [name for name in names if name not in set(registered)],
@@ -266,7 +275,10 @@ def _cheirality(reconstruction) -> float:
 def _usable(summary: dict[str, Any], options: SfmOptions) -> str | None:
     """Why a model is refused, or None."""
     if summary["registered"] < options.min_registered:
-        return f"registers only {summary['registered']} photos"
+        weak = len(summary.get("weak_photos", ()))
+        return (f"registers only {summary['registered']} photos"
+                + (f" ({weak} more posed, each observing fewer than {options.min_photo_points} of its "
+                   f"{summary['points']} points)" if weak else ""))
     if summary["reprojection_px"] > options.max_reprojection_px:
         return (f"mean reprojection error {summary['reprojection_px']:.2f} px > {options.max_reprojection_px:g} px "
                 "(a mirrored or broken model)")
@@ -338,7 +350,7 @@ def run_sfm(image_dir: Path, names: list[str], intrinsics: list[Intrinsics | Non
             tried.append({"mapper": mapper, "models": 0, "error": str(error)})
             continue
         for reconstruction in models.values():
-            summary = _model_summary(reconstruction, names)
+            summary = _model_summary(reconstruction, names, options.min_photo_points)
             summary["in_front"] = _cheirality(reconstruction)
             summary["mapper"] = mapper
             summary["refused"] = _usable(summary, options)
@@ -350,13 +362,16 @@ def run_sfm(image_dir: Path, names: list[str], intrinsics: list[Intrinsics | Non
         if best is not None and best[1]["registered"] == len(names):
             break
     if best is None:
-        reasons = "; ".join(f"{t['mapper']}: " + (t.get("error") or f"{t.get('registered', 0)} photos, {t['refused']}")
-                            for t in tried) or "no model"
+        reasons = "; ".join(f"{t['mapper']}: {_why_not(t)}" for t in tried) or "no model"
         raise CoralmeterError(
             f"structure from motion registered no usable model of the {len(names)} photos ({reasons}): "
             "take more overlapping photos (30 around the colony), give --focal-px, or give cameras with --colmap-model")
     reconstruction, summary = best
-    cameras, distortion = _cameras_from(reconstruction, names)
+    cameras, distortion = _cameras_from(reconstruction, names, summary["registered_photos"])
+    if summary["weak_photos"]:
+        logger.warning("%d photos posed by %s mapping observe fewer than %d of its points and are left unregistered: %s",
+                       len(summary["weak_photos"]), summary["mapper"], options.min_photo_points,
+                       ", ".join(summary["weak_photos"]))
     points = np.array([point.xyz for point in reconstruction.points3D.values()], dtype=np.float64).reshape(-1, 3)
     report = {
         "mapper": summary["mapper"], "matcher": matcher, "models_tried": tried,
@@ -368,6 +383,15 @@ def run_sfm(image_dir: Path, names: list[str], intrinsics: list[Intrinsics | Non
     logger.info("structure from motion: %d/%d photos registered by %s mapping, %.2f px, %.1f s", report["registered"],
                 len(names), summary["mapper"], summary["reprojection_px"], time.perf_counter() - started)
     return SfmResult(cameras=cameras, distortion=distortion, points=points, report=report)
+
+
+def _why_not(tried: dict[str, Any]) -> str:
+    """One tried model's (or mapper's) failure, for the refusal message."""
+    if tried.get("error"):
+        return tried["error"]
+    if tried["refused"].startswith("registers"):
+        return tried["refused"]
+    return f"{tried.get('registered', 0)} photos, {tried['refused']}"
 
 
 def _better(candidate: dict[str, Any], best: dict[str, Any]) -> bool:
@@ -423,9 +447,11 @@ def _map(pycolmap, mapper: str, database_path: Path, image_dir: Path, output: Pa
     return pycolmap.global_mapping(database_path, image_dir, output, options=pipeline)
 
 
-def _cameras_from(reconstruction, names: list[str]) -> tuple[list[Camera | None], list[tuple[float, float, float, float]]]:
-    """Per photo name, our camera (None when unregistered) and its distortion."""
-    by_name = {image.name: image for image in reconstruction.images.values() if image.has_pose}
+def _cameras_from(reconstruction, names: list[str],
+                  registered: list[str] | None = None) -> tuple[list[Camera | None], list[tuple[float, float, float, float]]]:
+    """Per photo name, our camera (None when unregistered, or not among ``registered`` when given) and its distortion."""
+    by_name = {image.name: image for image in reconstruction.images.values()
+               if image.has_pose and (registered is None or image.name in registered)}
     cameras: list[Camera | None] = []
     distortion = []
     for name in names:
