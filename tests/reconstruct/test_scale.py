@@ -404,9 +404,9 @@ def test_reconstruct_records_the_points_scale_and_refuses_a_bad_mark_before_ster
 
     stereo_runs = []
 
-    def no_stereo(cameras, *_):
+    def no_stereo(cameras, *_):  # a depth of 1 everywhere: a scene with no depth on the colony is refused
         stereo_runs.append(len(cameras))
-        return [(np.zeros((c.height, c.width), np.float32), np.zeros((c.height, c.width), np.float32)) for c in cameras]
+        return [(np.ones((c.height, c.width), np.float32), np.ones((c.height, c.width), np.float32)) for c in cameras]
 
     monkeypatch.setattr(pipeline, "_stereo", no_stereo)
     rng = np.random.default_rng(0)
