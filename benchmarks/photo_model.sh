@@ -1,27 +1,41 @@
 #!/usr/bin/env bash
-# The shipped photo model (src/coralmeter/weights/photos.pt), rebuilt from nothing but the
-# shipped model's training meshes: photo-like renders → the photo path → fine-tuning.
+# The shipped photo model (src/coralmeter/weights/photos.pt), rebuilt from the shipped
+# rendered-depth model and nothing but its training meshes: photo-like renders → the photo
+# path → fine-tuning → σ calibrated on colonies captured as a user's are.
 #
 #   bash benchmarks/photo_model.sh /work/data [PER_FORM]
 #
-# Every step is resumable (it skips corals that already have its output). With PER_FORM=16
-# (112 corals of the train and val splits) on 2 cores: render ~18 min, reconstruct ~35 min,
-# extract ~3 min, fine-tune ~6 min. Needs /work/data/train1250 (benchmarks/shipped_test_split.sh
-# generates it).
+# Every step is resumable (it skips corals that already have its output). With PER_FORM=24
+# (168 corals of the train and val splits; 2 cores, other jobs beside): render ~23 min,
+# reconstruct ~40 min, extract ~5 min, fine-tune ≤ 15 min, calibrate ~2 min. Needs
+# /work/data/train1250 (benchmarks/shipped_test_split.sh generates it).
+#
+#   photo_train      PER_FORM corals a form of train + val, black / plain / reef backgrounds, no marker
+#   photo_train_rec  their photos through the photo path: true cameras for 80 %, full SfM for 20 %
+#   photo_cal        4 val corals a form not in photo_train, rendered as the test colonies are
+#                    (reef floor, ArUco marker), reconstructed with full SfM: σ is fitted on these
 set -euo pipefail
 DATA=${1:?give the data folder}
-PER_FORM=${2:-16}
+PER_FORM=${2:-24}
 CM=${CM:-.venv/bin/coralmeter}
+PY=${PY:-.venv/bin/python}
 export PYVISTA_OFF_SCREEN=true
+photo_like=(--width 512 --height 384 --texture 1 --light-intensity 0.1 --no-anti-aliasing --workers 2)
 
-.venv/bin/python benchmarks/subset_dataset.py "$DATA/train1250" "$DATA/photo_train" --splits train val --per-form "$PER_FORM"
+$PY benchmarks/subset_dataset.py "$DATA/train1250" "$DATA/photo_train" --splits train val --per-form "$PER_FORM"
+$PY benchmarks/subset_dataset.py "$DATA/train1250" "$DATA/photo_cal" --splits val --per-form 4 --exclude "$DATA/photo_train"
 # Dimmer lights keep pale colonies' polyps from saturating; backgrounds drawn per coral (black, plain, reef floor).
-$CM render --dataset "$DATA/photo_train" --width 512 --height 384 --texture 1 --background mixed \
-    --light-intensity 0.1 --no-anti-aliasing --workers 2
-# The photos of each render through reconstruct: true cameras for 80 %, full SfM for 20 %.
+$CM render --dataset "$DATA/photo_train" "${photo_like[@]}" --background mixed
+$CM render --dataset "$DATA/photo_cal" "${photo_like[@]}" --background reef --marker 0.25
+$CM reconstruct-dataset --source "$DATA/photo_cal" --out "$DATA/photo_cal_rec" --stereo fast --sfm-share 1.0 --workers 2
 $CM reconstruct-dataset --source "$DATA/photo_train" --out "$DATA/photo_train_rec" --stereo fast --sfm-share 0.2 --workers 2
 $CM extract --dataset "$DATA/photo_train_rec" --extractor depth --workers 2
-# Fine-tuned from the rendered-depth model: ~100 photo-path colonies are too few to learn from scratch.
-$CM train --dataset "$DATA/photo_train_rec" --preset cpu --init-weights src/coralmeter/weights/default.pt \
-    --lr 0.0005 --t-max 20 --max-epochs 20 --patience 6 --out "$DATA/run_photos"
-cp "$DATA/run_photos/weights.pt" src/coralmeter/weights/photos.pt
+$CM extract --dataset "$DATA/photo_cal_rec" --extractor depth --workers 2
+# Fine-tuned from the rendered-depth model: a few hundred photo-path colonies are too few to learn from scratch.
+if [ ! -f "$DATA/run_photos/weights.pt" ]; then
+    $CM train --dataset "$DATA/photo_train_rec" --preset cpu --init-weights src/coralmeter/weights/default.pt \
+        --lr 0.0005 --t-max 20 --max-epochs 20 --patience 6 --max-time-minutes 15 --out "$DATA/run_photos"
+fi
+$CM calibrate --checkpoint "$DATA/run_photos/weights.pt" --reference "$DATA/photo_train_rec" --reference-split train \
+    --fit "$DATA/photo_cal_rec" --out "$DATA/photos_calibrated.pt"
+echo "then: cp $DATA/photos_calibrated.pt src/coralmeter/weights/photos.pt"

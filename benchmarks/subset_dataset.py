@@ -7,7 +7,8 @@ Takes the first ``--per-form`` corals (by id) of each growth form in the chosen 
 their rows to ``OUT/corals.csv`` and links each ``mesh.ply``; rendering, reconstruction and
 extraction then write only into OUT. Re-running adds nothing already there. ``--part K/N``
 first keeps only the corals whose place among their form's corals (by id) is K modulo N, so
-that N subsets with K = 0 … N-1 share no coral (each can then be rendered another way).
+that N subsets with K = 0 … N-1 share no coral (each can then be rendered another way);
+``--exclude DIR…`` leaves out the corals of other datasets (a calibration set beside a training set).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ def main() -> None:
     parser.add_argument("--splits", nargs="+", default=["test"])
     parser.add_argument("--per-form", type=int, default=20)
     parser.add_argument("--part", default="0/1", help="K/N: only corals whose place in their form is K mod N")
+    parser.add_argument("--exclude", type=Path, nargs="*", default=[], help="datasets whose corals are left out")
     args = parser.parse_args()
     try:
         part, parts = (int(v) for v in args.part.split("/"))
@@ -38,8 +40,9 @@ def main() -> None:
     chosen = []
     per_form: dict[str, int] = defaultdict(int)
     place: dict[str, int] = defaultdict(int)
+    excluded = {record.id for folder in args.exclude for record in Dataset(folder).require().records()}
     for record in source.records():
-        if record.split not in args.splits:
+        if record.split not in args.splits or record.id in excluded:
             continue
         place[record.morphology] += 1
         if (place[record.morphology] - 1) % parts != part:
