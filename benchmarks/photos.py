@@ -18,7 +18,8 @@ are exported (EXIF focal lengths only) and:
 
 Writes OUT/<id>/ (photos, scene) and OUT/results.csv; prints per-form tables (markdown).
 Steps 1-2 are one task per coral (OUT/<id>/rows.json): an interrupted run resumes, and a
-rerun redoes only step 3 (e.g. after installing a new photo model).
+rerun redoes only step 3 (e.g. with another ``--photo-model``), reusing the descriptors kept in
+OUT/descriptor_cache.
 """
 
 from __future__ import annotations
@@ -151,7 +152,7 @@ def _predict(rows: list[dict], dataset: Dataset, out: Path, marker_cm: float, ph
         source = dataset.scene_dir(record.id)
         marker = float(load_scene(source).meta.get("coralmeter_render", {}).get("marker", 0.0))
         try:
-            prediction, _ = predict_scene(scene_dir, model=photo_model)
+            prediction, _ = predict_scene(scene_dir, model=photo_model, cache_dir=out / "descriptor_cache")
         except CoralmeterError as error:
             row["refused"] = str(error)[:200]
             continue
@@ -161,7 +162,7 @@ def _predict(rows: list[dict], dataset: Dataset, out: Path, marker_cm: float, ph
             error = getattr(prediction, target) - truth
             row[f"{key}_err"] = error / truth
             row[f"{key}_z"] = error / getattr(prediction, f"{target}_std")
-        rendered, _ = predict_scene(source, model=render_model)
+        rendered, _ = predict_scene(source, model=render_model, cache_dir=out / "descriptor_cache")
         row["render_volume_err"] = rendered.volume / record.volume - 1.0
         row["render_area_err"] = rendered.surface_area / record.surface_area - 1.0
         row["model"] = Path(photo_model.source).name
