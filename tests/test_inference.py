@@ -156,3 +156,13 @@ def test_the_shipped_model_records_its_whole_recipe():
     assert novelty is not None and novelty.trained_views == 8 and len(novelty.reference) >= 100
     assert all(len(novelty.weights[t]) == len(FEATURES) for t in ("volume", "surface_area"))
     assert model.calibration == novelty.scale
+
+
+def test_the_shipped_photo_model_reads_photo_path_clouds_and_is_calibrated_for_unlike_inputs():
+    model = load_model(default_checkpoint("photos"))
+    recipe = model.recipe
+    # the photo path's stereo depth is noisy already: no synthetic noise on top
+    assert recipe.capture == "photos" and recipe.extractor == "depth" and recipe.extractor_options["noise"] is False
+    assert recipe.descriptors == load_model(default_checkpoint()).recipe.descriptors
+    assert model.calibrated and model.novelty is not None and len(model.novelty.reference) >= 100
+    assert model.calibration == model.novelty.scale
