@@ -54,11 +54,27 @@ def _subset(photos: Path, views: int, scratch: Path) -> tuple[Path, list[int]]:
     return folder, list(picked)
 
 
+def registration_row(photos: Path, views: int, true_cameras: list, scratch: Path, options) -> dict:
+    """Structure from motion from ``views`` evenly spaced photos of a folder, against the true cameras:
+    ``registered``, ``rotation_deg`` and ``centre_err`` (medians), or ``registered`` 0 and ``refused``."""
+    from coralmeter.reconstruct.pipeline import register_photos
+    from coralmeter.reconstruct.sfm import pose_errors
+
+    folder, picked = _subset(photos, views, scratch)
+    try:
+        registration = register_photos(folder, options)
+    except CoralmeterError as error:
+        return {"registered": 0, "refused": str(error)}
+    errors = pose_errors(registration.result.cameras, [true_cameras[i] for i in picked])
+    return {"registered": errors["registered"], "rotation_deg": errors.get("rotation_deg_median"),
+            "centre_err": errors.get("centre_median")}
+
+
 def _evaluate(task: tuple[str, str, str, dict, list[int], str]) -> list[dict]:
     import torch
 
     from coralmeter.reconstruct.photos import export_photos
-    from coralmeter.reconstruct.pipeline import ReconstructOptions, reconstruct, register_photos
+    from coralmeter.reconstruct.pipeline import ReconstructOptions, reconstruct
     from coralmeter.reconstruct.sfm import pose_errors
 
     torch.set_num_threads(1)
@@ -78,15 +94,10 @@ def _evaluate(task: tuple[str, str, str, dict, list[int], str]) -> list[dict]:
         for views in view_counts:
             if views >= len(true_cameras):
                 continue
-            folder, picked = _subset(photos, views, Path(scratch))
-            row = {"id": coral_id, "morphology": morphology, "views": views}
-            try:
-                registration = register_photos(folder, base)
-                errors = pose_errors(registration.result.cameras, [true_cameras[i] for i in picked])
-                row.update(registered=errors["registered"], rotation_deg=errors.get("rotation_deg_median"),
-                           centre_err=errors.get("centre_median"))
-            except CoralmeterError as error:
-                row.update(registered=0, refused=str(error)[:200])
+            row = {"id": coral_id, "morphology": morphology, "views": views,
+                   **registration_row(photos, views, true_cameras, Path(scratch), base)}
+            if row.get("refused"):
+                row["refused"] = row["refused"][:200]
             rows.append(row)
     row = {"id": coral_id, "morphology": morphology, "views": len(true_cameras)}
     started = time.perf_counter()

@@ -16,14 +16,12 @@ import argparse
 import tempfile
 from pathlib import Path
 
-import numpy as np
+from photos import registration_row
 
-from coralmeter.errors import CoralmeterError
 from coralmeter.io.dataset import Dataset
 from coralmeter.io.scene import load_scene
 from coralmeter.reconstruct.photos import export_photos
-from coralmeter.reconstruct.pipeline import ReconstructOptions, register_photos
-from coralmeter.reconstruct.sfm import pose_errors
+from coralmeter.reconstruct.pipeline import ReconstructOptions
 
 
 def _register(scene: Path, views: int) -> dict:
@@ -31,19 +29,7 @@ def _register(scene: Path, views: int) -> dict:
     with tempfile.TemporaryDirectory() as scratch:
         photos = Path(scratch) / "photos"
         export_photos(scene, photos)
-        names = sorted(photos.iterdir())
-        picked = np.unique(np.linspace(0, len(names), views, endpoint=False).astype(int))
-        subset = Path(scratch) / "subset"
-        subset.mkdir()
-        for index in picked:
-            (subset / names[index].name).symlink_to(names[index])
-        try:
-            registration = register_photos(subset, ReconstructOptions())
-        except CoralmeterError as error:
-            return {"registered": 0, "refused": str(error)}
-    errors = pose_errors(registration.result.cameras, [truth[i] for i in picked])
-    return {"registered": errors["registered"], "rotation_deg": errors.get("rotation_deg_median"),
-            "mapper": registration.result.report["mapper"]}
+        return registration_row(photos, views, truth, Path(scratch), ReconstructOptions())
 
 
 def main() -> None:
@@ -53,16 +39,15 @@ def main() -> None:
     parser.add_argument("--wrong-deg", type=float, default=5.0)
     args = parser.parse_args()
     dataset = Dataset(args.source).require()
-    print(f"| coral | form | registered of {args.views} | rot ° (median) | mapper | refused because |")
-    print("|---|---|---|---|---|---|")
+    print(f"| coral | form | registered of {args.views} | rot ° (median) | refused because |")
+    print("|---|---|---|---|---|")
     rows = []
     for record in dataset.records():
         row = _register(dataset.scene_dir(record.id), args.views)
         rows.append(row)
         rotation = f"{row['rotation_deg']:.2f}" if row.get("rotation_deg") is not None else "–"
         reason = row.get("refused", "").split("(", 1)[-1].split("): ")[0] if row.get("refused") else ""
-        print(f"| {record.id} | {record.morphology} | {row['registered']} | {rotation} | {row.get('mapper', '–')} "
-              f"| {reason} |", flush=True)
+        print(f"| {record.id} | {record.morphology} | {row['registered']} | {rotation} | {reason} |", flush=True)
     answered = [r for r in rows if not r.get("refused")]
     wrong = [r for r in answered if (r.get("rotation_deg") or 0.0) > args.wrong_deg]
     print(f"\n{len(rows)} colonies, {args.views} photos each: {len(answered)} answered "

@@ -275,7 +275,7 @@ def _cheirality(reconstruction) -> float:
 def _usable(summary: dict[str, Any], options: SfmOptions) -> str | None:
     """Why a model is refused, or None."""
     if summary["registered"] < options.min_registered:
-        weak = len(summary.get("weak_photos", ()))
+        weak = len(summary["weak_photos"])
         return (f"registers only {summary['registered']} photos"
                 + (f" ({weak} more posed, each observing fewer than {options.min_photo_points} of its "
                    f"{summary['points']} points)" if weak else ""))
