@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from coralmeter.errors import CoralmeterError
+from coralmeter.evaluate.calibrate import fit_novelty
 from coralmeter.extract.base import PointCloud
 from coralmeter.inference import LoadedModel, export_weights, load_model, predict_cloud, standardised_descriptors
 from coralmeter.models.descriptors import model_descriptors
@@ -14,6 +15,7 @@ from coralmeter.models.regressor import build_regressor
 from coralmeter.models.settings import ModelSettings
 from coralmeter.novelty import CalibrationRow, Novelty, coverage, fit_widening, one_sidedness
 from coralmeter.recipe import InputRecipe
+from coralmeter.trust import novelty_warnings
 
 SETTINGS = ModelSettings(k=4, channels=(8, 8), embedding=16, hidden=(8,), dropout=0.0, descriptors=True)
 RECIPE = InputRecipe(extractor="depth", extractor_options={"noise": True, "selection": "all"}, n_points=64,
@@ -149,3 +151,40 @@ def test_a_widening_of_another_version_is_ignored_with_a_warning(tmp_path, caplo
     torch.save(data, tmp_path / "future.pt")
     loaded = load_model(tmp_path / "future.pt")
     assert loaded.novelty is None and "another version" in caplog.text
+
+
+def test_sigma_stops_widening_where_the_calibration_corals_end():
+    rng = np.random.default_rng(2)
+    rows = _rows(rng, "val", 200, 0.0, 0.0) + _rows(rng, "other", 100, 0.5, 0.4)
+    novelty = Novelty.from_reference(_reference(), trained_views=30)
+    fit_novelty(novelty, rows, {"volume": 1.0, "surface_area": 1.0})
+    top = max(r.features[0] for r in rows)
+    assert novelty.feature_max[0] == pytest.approx(top) and novelty.feature_max[1] == 0.0
+    edge = novelty.relative_std("volume", 0.05, np.array([top, 0, 0, 0]))
+    assert novelty.relative_std("volume", 0.05, np.array([0.5 * top, 0, 0, 0])) < edge
+    # 20× farther than any calibration coral: σ no wider than at the farthest one, and said so
+    assert novelty.relative_std("volume", 0.05, np.array([20 * top, 0, 0, 0])) == pytest.approx(edge)
+    assert novelty.beyond_calibration(np.array([20 * top, 0, 0, 0])) == ["descriptors"]
+    assert novelty.beyond_calibration(np.array([top, 0, 0, 0])) == []
+    # fewer views than any calibration coral had: but no σ widens with views here, so not named
+    assert novelty.beyond_calibration(np.array([0, 1.0, 0, 0])) == []
+    restored = Novelty.from_dict(novelty.to_dict())
+    assert restored.feature_max == novelty.feature_max
+    # a widening recorded without the range (older calibrations) is not capped
+    legacy = novelty.to_dict()
+    del legacy["feature_max"]
+    uncapped = Novelty.from_dict(legacy)
+    assert uncapped.beyond_calibration(np.array([20 * top, 0, 0, 0])) == []
+    assert uncapped.relative_std("volume", 0.05, np.array([20 * top, 0, 0, 0])) > 5 * edge
+
+
+def test_predict_warns_when_the_input_lies_beyond_the_calibration_corals():
+    model = _widened(_model())
+    unlike = _cloud(seed=99, stretch=0.05)
+    far = predict_cloud(model, unlike)
+    model.novelty.feature_max = [0.5, 0.0, 0.0, 0.0]
+    capped = predict_cloud(model, unlike)
+    assert capped.volume == far.volume and capped.volume_std < far.volume_std
+    assert capped.novelty["beyond_calibration"] == ["descriptors"]
+    codes = [w["code"] for w in novelty_warnings(capped)]
+    assert "beyond_calibration" in codes and "beyond_calibration" not in [w["code"] for w in novelty_warnings(far)]

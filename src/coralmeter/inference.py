@@ -198,7 +198,8 @@ class Prediction:
     """How many of the cloud's descriptors lie beyond the training range (where the model clamps them)."""
     n_descriptors: int = 0
     novelty: dict[str, Any] | None = None
-    """With a σ widening: ``{"descriptor_distance", "views", "one_sided", "extractor_forced", "widening": {target: factor}}``
+    """With a σ widening: ``{"descriptor_distance", "views", "one_sided", "extractor_forced", "widening": {target: factor},
+    "beyond_calibration": [feature, ...]}``
     (the distance in units of a typical training coral's; the scene's views and one-sidedness,
     None without a scene, when they count as the training scenes'; the factor by which σ was
     widened)."""
@@ -277,7 +278,8 @@ def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: 
             widening[target] = std / max(values[f"{target}_std"], 1e-300)
             values[f"{target}_std"] = std
         novelty = {"descriptor_distance": None if standard is None else model.novelty.descriptor_distance(standard),
-                   "views": views, "one_sided": one_sided, "extractor_forced": forced, "widening": widening}
+                   "views": views, "one_sided": one_sided, "extractor_forced": forced, "widening": widening,
+                   "beyond_calibration": model.novelty.beyond_calibration(features)}
     return Prediction(n_points=len(cloud), descriptors_out_of_range=outside,
                       n_descriptors=0 if descriptors is None else int(descriptors.shape[-1]), novelty=novelty,
                       network_std=network_std, **values)

@@ -24,6 +24,11 @@ features and ``c``, ``w_j ≥ 0`` fitted by :func:`fit_widening` on calibration 
 held out from training: the validation split and captures or sources unlike it
 (``coralmeter calibrate``). Each calibration source weighs the same in the fit, and a last
 common factor makes μ ± 1.645σ hold 90 % of the calibration truths.
+
+The fit knows how errors grow only as far as its calibration corals reach: each feature is
+taken at most at its largest value among them (:attr:`Novelty.feature_max`), so σ stops
+widening there instead of growing without bound, and an input beyond that range is named
+(:meth:`Novelty.beyond_calibration`, the ``beyond_calibration`` warning of ``predict``).
 """
 
 from __future__ import annotations
@@ -61,6 +66,8 @@ class Novelty:
         scale: per target, ``c``: the factor on the network's relative σ.
         weights: per target, one ``w_j`` per :data:`FEATURES`.
         fitted_on: what the widening was fitted on (sources, counts, coverage).
+        feature_max: per :data:`FEATURES`, the largest value among the calibration corals: the
+            widening is not extrapolated past it (None: not recorded, the features are not capped).
     """
 
     reference: np.ndarray
@@ -70,6 +77,7 @@ class Novelty:
     scale: dict[str, float] = field(default_factory=lambda: {t: 1.0 for t in TARGETS})
     weights: dict[str, list[float]] = field(default_factory=lambda: {t: [0.0] * len(FEATURES) for t in TARGETS})
     fitted_on: dict[str, Any] = field(default_factory=dict)
+    feature_max: list[float] | None = None
 
     def __post_init__(self) -> None:
         self.reference = np.asarray(self.reference, dtype=np.float32)
@@ -101,15 +109,28 @@ class Novelty:
         return np.array([distance, few, sided, float(bool(forced))])
 
     def relative_std(self, target: str, network_relative: float, features: np.ndarray) -> float:
-        """The widened relative σ (σ / μ) of one target."""
+        """The widened relative σ (σ / μ) of one target (features capped at :attr:`feature_max`)."""
         weights = np.asarray(self.weights[target], dtype=float)
+        features = np.asarray(features, dtype=float)
+        if self.feature_max is not None:
+            features = np.minimum(features, np.asarray(self.feature_max, dtype=float))
         return float(math.sqrt((self.scale[target] * network_relative) ** 2 + float(np.sum((weights * features) ** 2))))
+
+    def beyond_calibration(self, features: np.ndarray) -> list[str]:
+        """The :data:`FEATURES` of an input that lie past the calibration corals' range while
+        some target's σ widens with them: there σ is a lower bound of what the error may be."""
+        if self.feature_max is None:
+            return []
+        used = np.any([np.asarray(w) > 0 for w in self.weights.values()], axis=0)
+        return [name for name, value, top, weighs in zip(FEATURES, features, self.feature_max, used)
+                if weighs and value > top]
 
     def to_dict(self) -> dict[str, Any]:
         return {"version": VERSION, "features": list(FEATURES), "reference": self.reference.tolist(),
                 "typical": self.typical, "trained_views": self.trained_views,
                 "trained_one_sided": self.trained_one_sided, "scale": dict(self.scale),
-                "weights": {t: list(map(float, w)) for t, w in self.weights.items()}, "fitted_on": dict(self.fitted_on)}
+                "weights": {t: list(map(float, w)) for t, w in self.weights.items()}, "fitted_on": dict(self.fitted_on),
+                "feature_max": None if self.feature_max is None else list(map(float, self.feature_max))}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Novelty | None:
@@ -120,7 +141,8 @@ class Novelty:
                    trained_views=int(data["trained_views"]), trained_one_sided=float(data["trained_one_sided"]),
                    scale={t: float(v) for t, v in data["scale"].items()},
                    weights={t: [float(x) for x in w] for t, w in data["weights"].items()},
-                   fitted_on=dict(data.get("fitted_on", {})))
+                   fitted_on=dict(data.get("fitted_on", {})),
+                   feature_max=None if data.get("feature_max") is None else [float(x) for x in data["feature_max"]])
 
 
 def one_sidedness(positions: np.ndarray, centre: np.ndarray) -> float:

@@ -13,6 +13,7 @@ Each warning is ``{"code": ..., "message": ...}`` with a stable short code:
 | ``points_filtered`` | most points were dropped as outliers before the colony's size was measured |
 | ``out_of_range`` | descriptors of the capture lie beyond the training set's range (clamped at ±5σ) |
 | ``unfamiliar`` | the input is far from the training corals (descriptors, views), so σ was widened more than ×1.5 |
+| ``beyond_calibration`` | the input lies farther from the training corals than any calibration coral did: σ widened only as far as calibrated, and may be too small |
 | ``sigma_uncalibrated`` | the checkpoint's σ was never calibrated |
 | ``scale_unknown`` | no length was given: the answer is in normalised units |
 | ``scale_conflict`` | ``--max-dimension`` and the scene's own scale disagree by more than 2 %: the numbers use ``--max-dimension`` |
@@ -115,15 +116,23 @@ def descriptor_warnings(out_of_range: int, total: int) -> list[WarningEntry]:
 def novelty_warnings(prediction: Prediction) -> list[WarningEntry]:
     """Doubts from a σ that had to be widened much for an input unlike the training corals."""
     novelty = prediction.novelty
-    if not novelty or max(novelty["widening"].values()) <= WIDENED_WARNING:
+    if not novelty:
         return []
+    found = []
+    beyond = novelty.get("beyond_calibration") or []
+    if beyond:
+        found.append(warning("beyond_calibration",
+                             f"the input lies beyond the calibration corals in {', '.join(beyond)}: σ widens only as "
+                             "far as they reach, so the interval may be too narrow; check the colony another way"))
+    if max(novelty["widening"].values()) <= WIDENED_WARNING:
+        return found
     widening = novelty["widening"]
     distance = novelty.get("descriptor_distance")
     why = [] if distance is None else [f"its descriptors lie {distance:.1f}× as far from the training corals as "
                                        "they lie from each other"]
     return [warning("unfamiliar", f"σ widened ×{widening['volume']:.1f} (volume) and ×{widening['surface_area']:.1f} "
                                   f"(area) because the input is unlike the training set"
-                                  + (": " + "; ".join(why) if why else ""))]
+                                  + (": " + "; ".join(why) if why else ""))] + found
 
 
 def result_warnings(recipe: InputRecipe, scene: Scene, cloud: PointCloud, prediction: Prediction,

@@ -114,6 +114,7 @@ def fit_novelty(novelty: Novelty, rows: Sequence[CalibrationRow], before: dict[s
     for target in TARGETS:
         c, w, _ = fit_widening(rows, target)
         novelty.scale[target], novelty.weights[target] = c, w
+    novelty.feature_max = np.stack([r.features for r in rows]).max(axis=0).tolist()
     report: dict[str, Any] = {}
     for source in dict.fromkeys(r.source for r in rows):
         part = [r for r in rows if r.source == source]
