@@ -391,10 +391,14 @@ def write_transforms(root: str | Path, frames: list[dict[str, Any]], cameras: li
     write_json(Path(root) / "transforms.json", data)
 
 
+PNG_COMPRESSION = 1
+"""zlib level of the PNGs written: a third of the default's time (6) for files 3 % larger."""
+
+
 def save_png(path: str | Path, array: np.ndarray) -> None:
     """Save a uint8 image (H, W) or (H, W, 3) as PNG, atomically."""
     with atomic_path(path) as tmp:
-        Image.fromarray(array).save(tmp, format="PNG")
+        Image.fromarray(array).save(tmp, format="PNG", compress_level=PNG_COMPRESSION)
 
 
 def save_npy(path: str | Path, array: np.ndarray) -> None:

@@ -418,7 +418,7 @@ def _run_sfm(scratch: Path, names: list[str], images: list[np.ndarray], intrinsi
     image_dir = scratch / "images"
     image_dir.mkdir()
     for name, image in zip(names, images):
-        Image.fromarray(image).save(image_dir / name, format="PNG")
+        Image.fromarray(image).save(image_dir / name, format="PNG", compress_level=0)  # read once, then deleted
     mask_dir = None
     if masks is not None:
         mask_dir = scratch / "masks"
