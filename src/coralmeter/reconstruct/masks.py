@@ -58,8 +58,8 @@ FRAME_MARGIN = 1.25
 """Colony points lie within this multiple of the radius the cameras frame around where they look."""
 GRABCUT_MAX_SIDE = 1024
 """GrabCut runs on photos shrunk to this longer side (its cost grows with the pixels, its result barely)."""
-GRABCUT_ITERATIONS = 3
-"""GrabCut's rounds: 3 cost 30 % less than 5 and move a mask's IoU by 0.002 on average."""
+GRABCUT_ITERATIONS = 5
+"""GrabCut's rounds (3 cost 30 % less, but lower the photo path's median mask IoU by 0.012 and raise its MAPE)."""
 COLOUR_NEIGHBOURS = 10
 """Colour neighbours that vote on whether a colony seed looks like background."""
 PROBABLE_COLONY_BAND = 1.0
