@@ -166,6 +166,22 @@ def test_grabcut_mask_defaults_to_the_border_as_background(scene, seabed):
     assert iou(grabcut_mask(seabed[0], foreground), scene.truths[0]) >= 0.85
 
 
+def test_masks_leave_out_what_is_known_not_to_be_colony(scene, seabed):
+    """A scale marker's card (given as pixels to exclude) never joins the mask, even with colony seeds on it."""
+    truth, camera = scene.truths[0], scene.cameras[0]
+    foreground = masks._visible(camera, scene.points[_is_colony(scene, scene.points)])
+    rows, columns = np.nonzero(truth)
+    card = np.zeros_like(truth)
+    card[rows.min():rows.min() + (rows.max() - rows.min()) // 3, :] = True  # the colony's top third
+    cut = grabcut_mask(seabed[0], foreground, exclude=card)
+    assert not (cut & card).any()
+    assert iou(cut, truth & ~card) >= 0.85
+    plain = composite(scene, "grey", np.random.default_rng(8))
+    found, _ = auto_masks([plain[0], seabed[1]], scene.cameras[:2], scene.points, exclude=[card, None])
+    assert not (found[0] & card).any() and iou(found[0], truth & ~card) >= 0.95
+    assert iou(found[1], scene.truths[1]) >= 0.85
+
+
 def test_grabcut_mask_without_seeds_is_empty(seabed):
     assert not grabcut_mask(seabed[0], np.array([[-5.0, 3.0], [1e6, 1e6]])).any()
 

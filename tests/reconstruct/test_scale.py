@@ -15,7 +15,7 @@ from coralmeter.errors import CoralmeterError, MissingExtraError
 from coralmeter.io.scene import Camera
 from coralmeter.reconstruct.pipeline import ReconstructOptions
 from coralmeter.reconstruct.scale import (
-    TargetSpec, camera_pixels, marker_scale, parse_target, points_scale, read_scale_points,
+    TargetSpec, camera_pixels, marker_regions, marker_scale, parse_target, points_scale, read_scale_points,
 )
 from coralmeter.render.cameras import look_at
 
@@ -129,6 +129,36 @@ def test_marker_scale_measures_the_side_within_one_percent(two_markers):
     assert estimate.side_units == pytest.approx(side, rel=0.01)
     assert estimate.unit_cm == pytest.approx(5.0 / side, rel=0.01)
     assert estimate.spread < 0.01
+
+
+def _project(camera: Camera, points: np.ndarray) -> np.ndarray:
+    """Pixels (u, v) of world points, by the camera's pinhole (OpenGL axes: it looks down -z)."""
+    local = (points - camera.position) @ camera.camera_to_world[:3, :3]
+    return np.c_[camera.cx + camera.fl_x * local[:, 0] / -local[:, 2], camera.cy - camera.fl_y * local[:, 1] / -local[:, 2]]
+
+
+def test_marker_regions_cover_the_cards_and_nothing_far_from_them(two_markers):
+    images, cameras, side = two_markers
+    regions = marker_regions(images, parse_target("aruco:4x4:5cm"))
+    assert len(regions) == len(images)
+    for region, camera in zip(regions, cameras):
+        assert region is not None and region.shape == (camera.height, camera.width)
+        for x0, y0 in ((-0.35, -0.15), (0.12, -0.05)):
+            # the printed card: the code and its white margin of a sixth of the side all round
+            margin = side / 6
+            inside = np.array([[x0 - 0.9 * margin, y0 + 0.9 * margin, 0], [x0 + side + 0.9 * margin, y0 - side - 0.9 * margin, 0],
+                               [x0 + side / 2, y0 - side / 2, 0]])
+            u, v = np.round(_project(camera, inside)).astype(int).T
+            assert region[v, u].all()
+        # nothing a side away from either card
+        far = np.array([[x0 + 2 * side, y0 - 2 * side, 0] for x0, y0 in ((-0.35, -0.15), (0.12, -0.05))])
+        u, v = np.round(_project(camera, far)).astype(int).T
+        keep = (u >= 0) & (u < camera.width) & (v >= 0) & (v < camera.height)
+        assert not region[v[keep], u[keep]].any()
+    blank = np.full_like(images[0], 128)
+    assert marker_regions([blank], parse_target("aruco:4x4:5cm")) == [None]
+    # markers of another dictionary are not cards of this target
+    assert marker_regions(images[:1], parse_target("aruco:6x6:5cm")) == [None]
 
 
 def test_marker_scale_leaves_out_a_photo_that_disagrees(two_markers):

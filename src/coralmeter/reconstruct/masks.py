@@ -199,7 +199,7 @@ def colony_points(points: np.ndarray, cameras: list[Camera]) -> np.ndarray:
 
 
 def grabcut_mask(image: np.ndarray, foreground: np.ndarray, background: np.ndarray | None = None,
-                 probable: np.ndarray | None = None) -> np.ndarray:
+                 probable: np.ndarray | None = None, exclude: np.ndarray | None = None) -> np.ndarray:
     """Colony mask by OpenCV's GrabCut, seeded with pixels known to be colony or not.
 
     Around the foreground (and probable) seeds lies a band of probable colony as wide as their
@@ -213,6 +213,7 @@ def grabcut_mask(image: np.ndarray, foreground: np.ndarray, background: np.ndarr
         background: pixels off the colony (e.g. ground points projected); None: the image border.
         probable: pixels that may be either (e.g. ground points at the colony's foot): they
             widen the bands like foreground seeds but leave GrabCut to decide.
+        exclude: pixels known not to be colony (a scale marker's card), full size.
 
     Shape:
         image: (H, W, 3) or (H, W).
@@ -226,6 +227,10 @@ def grabcut_mask(image: np.ndarray, foreground: np.ndarray, background: np.ndarr
     if shrink < 1.0:
         rgb = cv2.resize(rgb, (round(width * shrink), round(height * shrink)), interpolation=cv2.INTER_AREA)
     small_height, small_width = rgb.shape[:2]
+    if exclude is not None:
+        # seeds on the card are not colony, whatever their height says
+        foreground = _outside(foreground, exclude)
+        probable = None if probable is None else _outside(probable, exclude)
     seeds = _pixels(foreground, shrink, small_height, small_width)
     if len(seeds) == 0:
         logger.warning("no colony seed falls inside the %dx%d photo: its mask is empty", width, height)
@@ -243,6 +248,10 @@ def grabcut_mask(image: np.ndarray, foreground: np.ndarray, background: np.ndarr
         cv2.fillConvexPoly(hull, cv2.convexHull(seeds.astype(np.int32)), 1)
         far_away &= hull == 0
     labels[far_away] = cv2.GC_BGD
+    if exclude is not None:
+        card = exclude if shrink == 1.0 else cv2.resize(exclude.astype(np.uint8), (small_width, small_height),
+                                                          interpolation=cv2.INTER_NEAREST).astype(bool)
+        labels[card] = cv2.GC_BGD
     if background is None:
         ring = np.zeros((small_height, small_width), dtype=bool)
         ring[0], ring[-1], ring[:, 0], ring[:, -1] = True, True, True, True
@@ -264,11 +273,26 @@ def grabcut_mask(image: np.ndarray, foreground: np.ndarray, background: np.ndarr
     mask = ((labels == cv2.GC_FGD) | (labels == cv2.GC_PR_FGD)).astype(np.uint8)
     if shrink < 1.0:
         mask = cv2.resize(mask, (width, height), interpolation=cv2.INTER_NEAREST)
-    return _clean(cv2, mask.astype(bool))
+    mask = _clean(cv2, mask.astype(bool))
+    return mask if exclude is None else mask & ~exclude
+
+
+def _outside(pixels: np.ndarray, exclude: np.ndarray) -> np.ndarray:
+    """The (u, v) pixels that do not fall on ``exclude`` (those off the image are kept for the caller to drop)."""
+    pixels = np.asarray(pixels)
+    if len(pixels) == 0:
+        return pixels
+    height, width = exclude.shape
+    finite = np.isfinite(pixels).all(axis=1)
+    uv = np.where(finite[:, None], pixels, 0.0)
+    column = np.clip(np.floor(uv[:, 0]).astype(np.int64), 0, width - 1)
+    row = np.clip(np.floor(uv[:, 1]).astype(np.int64), 0, height - 1)
+    return pixels[~finite | ~exclude[row, column]]
 
 
 def auto_masks(images: list[np.ndarray], cameras: list[Camera] | None = None,
-               points: np.ndarray | None = None) -> tuple[list[np.ndarray], dict[str, Any]]:
+               points: np.ndarray | None = None,
+               exclude: list[np.ndarray | None] | None = None) -> tuple[list[np.ndarray], dict[str, Any]]:
     """Colony masks of photos: a plain backdrop where there is one, else GrabCut from the SfM points.
 
     With cameras and points, a backdrop mask is also checked against the colony points
@@ -279,6 +303,7 @@ def auto_masks(images: list[np.ndarray], cameras: list[Camera] | None = None,
         images: the photos, RGB (or grey) uint8.
         cameras: their cameras (needed when some photo has no plain backdrop).
         points: sparse points of structure from motion (likewise).
+        exclude: per photo, pixels known not to be colony (a scale marker's card), or None.
 
     Shape:
         images: each (H, W, 3) or (H, W).
@@ -309,14 +334,15 @@ def auto_masks(images: list[np.ndarray], cameras: list[Camera] | None = None,
                 logger.info("photo %d: the backdrop mask %s: GrabCut instead", index, reason)
                 rejected.append({"photo": index, "reason": reason})
                 plain = None
+        card = None if exclude is None else exclude[index]
         if plain is not None:
-            masks.append(plain[0])
+            masks.append(plain[0] if card is None else plain[0] & ~card)
             methods.append("backdrop")
             continue
         if projected is None:
             raise CoralmeterError(f"photo {index} has no plain backdrop, so its mask needs the cameras and sparse points "
                                   "of structure from motion: run the reconstruction first, or give masks of your own")
-        masks.append(grabcut_mask(image, *projected))
+        masks.append(grabcut_mask(image, *projected, exclude=card))
         methods.append("grabcut")
     areas = [float(mask.mean()) for mask in masks]
     report: dict[str, Any] = {"method": methods, "area_fraction": areas, "suspicious": _suspicious(areas),

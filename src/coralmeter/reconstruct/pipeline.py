@@ -244,7 +244,14 @@ def reconstruct(photos: str | Path, out: str | Path, options: ReconstructOptions
         # Made (again) with the colony's SfM points: they catch a smooth natural background taken for a backdrop.
         from coralmeter.reconstruct.masks import auto_masks
 
-        masks, mask_report = auto_masks(images, cameras, points)
+        cards = None
+        if options.target is not None:
+            from coralmeter.reconstruct.scale import marker_regions, parse_target
+
+            cards = marker_regions(images, parse_target(options.target))
+        masks, mask_report = auto_masks(images, cameras, points, exclude=cards)
+        if cards is not None:
+            mask_report["marker_photos"] = sum(card is not None for card in cards)
     else:
         masks = [_undistort(masks[i], result.cameras[i], result.distortion[i], nearest=True) for i in keep]
     seconds["masks"] += time.perf_counter() - mark

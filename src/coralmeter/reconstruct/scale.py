@@ -199,6 +199,40 @@ def _dictionary_name(dictionary: str) -> str:
     return f"DICT_{match.group(1)}X{match.group(1)}_{size}"
 
 
+MARKER_CARD = 1.6
+"""The printed card around a detected marker, as a multiple of the marker's side about its
+centre: the white quiet zone that frames the code belongs to the card, not to the colony."""
+
+
+def marker_regions(images: list[np.ndarray], spec: TargetSpec) -> list[np.ndarray | None]:
+    """Pixels of the marker cards seen in each photo (None where no marker is seen).
+
+    Each detected marker's quadrilateral is grown by :data:`MARKER_CARD` about its centre and
+    filled: masks must not take a card on the ground beside the colony for part of it.
+
+    Shape:
+        images: each (H, W, 3) or (H, W); returns: each (H, W) bool or None.
+    """
+    cv2 = _cv2()
+    detector = _detector(cv2, spec)
+    regions: list[np.ndarray | None] = []
+    for image in images:
+        grey = np.asarray(image)
+        if grey.ndim == 3:
+            grey = cv2.cvtColor(np.ascontiguousarray(grey[..., :3], dtype=np.uint8), cv2.COLOR_RGB2GRAY)
+        corners, ids, _ = detector.detectMarkers(np.ascontiguousarray(grey, dtype=np.uint8))
+        if ids is None or len(ids) == 0:
+            regions.append(None)
+            continue
+        region = np.zeros(grey.shape[:2], dtype=np.uint8)
+        for quad in corners:
+            quad = np.asarray(quad, dtype=np.float64).reshape(4, 2)
+            centre = quad.mean(axis=0)
+            cv2.fillConvexPoly(region, np.round(centre + MARKER_CARD * (quad - centre)).astype(np.int32), 1)
+        regions.append(region.astype(bool))
+    return regions
+
+
 def _detector(cv2, spec: TargetSpec):
     dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, _dictionary_name(spec.dictionary)))
     parameters = cv2.aruco.DetectorParameters()
