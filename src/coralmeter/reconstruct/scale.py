@@ -217,14 +217,11 @@ def marker_regions(images: list[np.ndarray], spec: TargetSpec) -> list[np.ndarra
     detector = _detector(cv2, spec)
     regions: list[np.ndarray | None] = []
     for image in images:
-        grey = np.asarray(image)
-        if grey.ndim == 3:
-            grey = cv2.cvtColor(np.ascontiguousarray(grey[..., :3], dtype=np.uint8), cv2.COLOR_RGB2GRAY)
-        corners, ids, _ = detector.detectMarkers(np.ascontiguousarray(grey, dtype=np.uint8))
+        corners, ids = _detect_raw(cv2, detector, image)
         if ids is None or len(ids) == 0:
             regions.append(None)
             continue
-        region = np.zeros(grey.shape[:2], dtype=np.uint8)
+        region = np.zeros(np.asarray(image).shape[:2], dtype=np.uint8)
         for quad in corners:
             quad = np.asarray(quad, dtype=np.float64).reshape(4, 2)
             centre = quad.mean(axis=0)
@@ -242,6 +239,15 @@ def _detector(cv2, spec: TargetSpec):
     return cv2.aruco.ArucoDetector(dictionary, parameters)
 
 
+def _detect_raw(cv2, detector, image: np.ndarray) -> tuple[tuple, np.ndarray | None]:
+    """OpenCV's detections in a photo (RGB or grey): corner quads in OpenCV's pixel convention, and ids."""
+    image = np.asarray(image)
+    if image.ndim == 3:
+        image = cv2.cvtColor(np.ascontiguousarray(image[..., :3], dtype=np.uint8), cv2.COLOR_RGB2GRAY)
+    corners, ids, _ = detector.detectMarkers(np.ascontiguousarray(image, dtype=np.uint8))
+    return corners, ids
+
+
 def _detect(cv2, detector, image: np.ndarray, camera: Camera, view: int) -> dict[int, np.ndarray]:
     """Corners of each marker detected once in a photo, in our pixel convention.
 
@@ -252,9 +258,7 @@ def _detect(cv2, detector, image: np.ndarray, camera: Camera, view: int) -> dict
     if image.shape[:2] != (camera.height, camera.width):
         raise CoralmeterError(f"photo {view} is {image.shape[1]}x{image.shape[0]}, not its camera's "
                               f"{camera.width}x{camera.height}: give the photos the cameras were made from")
-    if image.ndim == 3:
-        image = cv2.cvtColor(np.ascontiguousarray(image[..., :3], dtype=np.uint8), cv2.COLOR_RGB2GRAY)
-    corners, ids, _ = detector.detectMarkers(np.ascontiguousarray(image, dtype=np.uint8))
+    corners, ids = _detect_raw(cv2, detector, image)
     if ids is None:
         return {}
     found: dict[int, list[np.ndarray]] = defaultdict(list)
