@@ -237,3 +237,68 @@ def test_masks_without_opencv_name_the_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "cv2", None)
     with pytest.raises(MissingExtraError, match="opencv-python-headless.*photos"):
         backdrop_mask(np.zeros((8, 8, 3), dtype=np.uint8))
+
+
+@pytest.fixture(scope="module")
+def reef(tmp_path_factory):
+    """The toy colony with surface detail, rendered on the reef floor (sand ripples, water) in a ring of 24:
+    colony and ground alike are pale and textured, and near neighbours see the same ground."""
+    root = tmp_path_factory.mktemp("masks") / "reef"
+    config = RenderConfig(width=320, height=240, views=24, texture=1.0, background="reef", light_intensity=0.1)
+    render_scene(_toy_colony(), root, config, seed=3)
+    return capture(load_scene(root).frames, np.random.default_rng(0))
+
+
+TOY_TOP = 1.2
+"""Above the toy colony's top (it is 1 tall, standing on the ground)."""
+
+
+def _ground(views) -> tuple[np.ndarray, float, float]:
+    return np.array([0.0, 0.0, 1.0]), views.ground_z, 0.01
+
+
+def test_ground_agreement_tells_the_ground_from_what_stands_on_it(reef):
+    import cv2
+
+    found = masks.ground_agreement(reef.images, reef.cameras, _ground(reef), TOY_TOP)
+    assert len(found) == len(reef.images)
+    found_ground, stands_out = [], []
+    for (on_ground, raised), truth, photo in zip(found, reef.truths, reef.images):
+        assert on_ground.shape == raised.shape == truth.shape
+        assert not (on_ground & raised).any()
+        assert (on_ground & truth).sum() <= 0.02 * on_ground.sum()  # ground is colony only at its very foot
+        _, spread = masks._window_stats(cv2, cv2.cvtColor(photo, cv2.COLOR_RGB2GRAY).astype(np.float32))
+        found_ground.append(on_ground[(spread > 8) & ~truth].mean())
+        stands_out.append(raised[truth].mean())
+        near = cv2.dilate(truth.astype(np.uint8), np.ones((9, 9), np.uint8)) > 0
+        assert (raised & ~near).sum() <= 0.1 * raised.sum()  # little but the colony stands out...
+    assert np.mean(stands_out) >= 0.08  # ...and it does
+    assert np.mean(found_ground) >= 0.25  # textured ground is found (not all: shaded ripples change with the light)
+
+
+def test_ground_agreement_needs_near_neighbours(reef):
+    """Cameras 60 degrees apart see different ground hidden behind the colony: nothing is decided."""
+    found = masks.ground_agreement(reef.images[::4], reef.cameras[::4], _ground(reef), TOY_TOP)
+    assert not any(on_ground.any() or raised.any() for on_ground, raised in found)
+
+
+def test_through_cylinder_follows_the_geometry():
+    origins = np.array([[5.0, 0, 1], [5.0, 0, 1], [5.0, 0, 1], [5.0, 0, 3], [0.5, 0, 0.5]])
+    directions = np.array([[-1.0, 0, 0], [-1.0, 0, 0.5], [0, 1.0, 0], [-1.0, 0, 0], [0, 0, 1.0]])
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    inside = masks._through_cylinder(origins, directions, np.array([0.0, 0, 1]), 0.0, np.zeros(3), 1.0, 2.0)
+    # level at height 1 through the axis; rising above the top before the axis; parallel, 5 away;
+    # level above the top; straight up inside the cylinder
+    assert inside.tolist() == [True, False, False, False, True]
+
+
+def test_auto_masks_on_a_reef_floor_gain_from_the_ground_agreement(reef):
+    """Pale coral on pale sand: colour alone confuses them; the ground plane's agreement does not."""
+    found, report = auto_masks(reef.images, reef.cameras, reef.points)
+    assert set(report["method"]) == {"grabcut"}
+    seeds = masks._Seeds(reef.points, reef.cameras)
+    colour_only = [grabcut_mask(photo, *seeds.project(camera)) for photo, camera in zip(reef.images, reef.cameras)]
+    with_agreement = [iou(mask, truth) for mask, truth in zip(found, reef.truths)]
+    without = [iou(mask, truth) for mask, truth in zip(colour_only, reef.truths)]
+    assert np.mean(with_agreement) >= np.mean(without) + 0.01
+    assert min(with_agreement) >= 0.88

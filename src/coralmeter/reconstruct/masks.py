@@ -74,6 +74,25 @@ SUSPICIOUS_AREA_RATIO = 4.0
 FULL_SHARE = 0.95
 """A mask covering more than this share of its photo is reported full."""
 
+COLONY_TOP_MARGIN = 1.2
+"""The colony's cylinder reaches this multiple of its highest points' height above the ground."""
+AGREEMENT_MAX_SIDE = 1024
+"""The ground-plane agreement test runs on photos shrunk to this longer side."""
+AGREEMENT_NEIGHBOURS = 4
+"""Nearest cameras whose photos, warped through the ground plane, are compared with each photo."""
+AGREEMENT_MAX_ANGLE_DEG = 30.0
+"""...of those, only the ones within this angle of the photo's camera, seen from the colony."""
+AGREEMENT_WINDOW = 5
+"""Side of the window, pixels of the shrunk photo, whose correlation tells ground from raised."""
+AGREEMENT_ERODE = 3
+"""Side of the square both verdicts are eroded by (a window on the colony's edge sees some of each)."""
+AGREEMENT_TEXTURE_MIN = 4.0
+"""Least standard deviation of grey levels (8-bit) in the window for the test to speak."""
+AGREEMENT_GROUND = 0.8
+"""Correlation with some neighbour at or above which a pixel is ground."""
+AGREEMENT_RAISED = 0.3
+"""Correlation with every neighbour below which a pixel stands off the ground."""
+
 _RANSAC_TRIALS = 500
 _LAB_NOISE_FROM_MEDIAN = 1.5382
 """Median of the length of a 3-vector of unit normal noise: turns a median colour distance into a noise level."""
@@ -175,7 +194,6 @@ def colony_points(points: np.ndarray, cameras: list[Camera]) -> np.ndarray:
     if not cameras:
         raise CoralmeterError("no cameras: colony points are told from the ground by where the cameras look")
     centre = _axes_convergence(cameras)
-    distances = np.array([np.linalg.norm(camera.position - centre) for camera in cameras])
     finite = np.isfinite(points).all(axis=1)
     ground = ground_plane(points, cameras)
     if ground is None:
@@ -185,9 +203,7 @@ def colony_points(points: np.ndarray, cameras: list[Camera]) -> np.ndarray:
     else:
         normal, offset, margin = ground
         height = points @ normal - offset
-    half_fov = np.array([min(np.arctan(camera.width / (2 * camera.fl_x)), np.arctan(camera.height / (2 * camera.fl_y)))
-                         for camera in cameras])
-    radius = FRAME_MARGIN * float(np.median(distances * np.tan(half_fov)))
+    radius = _frame_radius(cameras, centre)
     offsets = points - centre
     lateral = np.linalg.norm(offsets - (offsets @ normal)[:, None] * normal, axis=1)
     # Points above every camera are noise (or fish); a colony may rise above the lowest camera.
@@ -199,7 +215,8 @@ def colony_points(points: np.ndarray, cameras: list[Camera]) -> np.ndarray:
 
 
 def grabcut_mask(image: np.ndarray, foreground: np.ndarray, background: np.ndarray | None = None,
-                 probable: np.ndarray | None = None, exclude: np.ndarray | None = None) -> np.ndarray:
+                 probable: np.ndarray | None = None, exclude: np.ndarray | None = None,
+                 agreement: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """Colony mask by OpenCV's GrabCut, seeded with pixels known to be colony or not.
 
     Around the foreground (and probable) seeds lies a band of probable colony as wide as their
@@ -214,6 +231,9 @@ def grabcut_mask(image: np.ndarray, foreground: np.ndarray, background: np.ndarr
         probable: pixels that may be either (e.g. ground points at the colony's foot): they
             widen the bands like foreground seeds but leave GrabCut to decide.
         exclude: pixels known not to be colony (a scale marker's card), full size.
+        agreement: ``(on_ground, raised)`` of ``ground_agreement``, full size: ground is sure
+            background; raised pixels near a colony seed are sure colony and widen the bands
+            like seeds.
 
     Shape:
         image: (H, W, 3) or (H, W).
@@ -236,7 +256,18 @@ def grabcut_mask(image: np.ndarray, foreground: np.ndarray, background: np.ndarr
         logger.warning("no colony seed falls inside the %dx%d photo: its mask is empty", width, height)
         return np.zeros((height, width), dtype=bool)
     maybe = _pixels(np.empty((0, 2)) if probable is None else probable, shrink, small_height, small_width)
+    on_ground = raised = None
+    if agreement is not None:
+        on_ground, raised = (part if shrink == 1.0 else
+                             cv2.resize(part.astype(np.uint8), (small_width, small_height),
+                                        interpolation=cv2.INTER_NEAREST).astype(bool) for part in agreement)
+        if exclude is not None:
+            raised = raised & ~card_small(cv2, exclude, small_width, small_height)
     to_seed, near, far = _seed_bands(cv2, np.concatenate([seeds, maybe]), small_height, small_width)
+    if raised is not None:
+        # Raised pixels far from every colony point are something else (or noise on a calm ground).
+        raised = raised & (to_seed <= far)
+        to_seed, near, far = _seed_bands(cv2, np.concatenate([seeds, maybe]), small_height, small_width, extra=raised)
     labels = np.full((small_height, small_width), cv2.GC_PR_BGD, dtype=np.uint8)
     labels[to_seed <= near] = cv2.GC_PR_FGD
     far_away = to_seed > far
@@ -249,9 +280,7 @@ def grabcut_mask(image: np.ndarray, foreground: np.ndarray, background: np.ndarr
         far_away &= hull == 0
     labels[far_away] = cv2.GC_BGD
     if exclude is not None:
-        card = exclude if shrink == 1.0 else cv2.resize(exclude.astype(np.uint8), (small_width, small_height),
-                                                          interpolation=cv2.INTER_NEAREST).astype(bool)
-        labels[card] = cv2.GC_BGD
+        labels[card_small(cv2, exclude, small_width, small_height)] = cv2.GC_BGD
     if background is None:
         ring = np.zeros((small_height, small_width), dtype=bool)
         ring[0], ring[-1], ring[:, 0], ring[:, -1] = True, True, True, True
@@ -264,6 +293,9 @@ def grabcut_mask(image: np.ndarray, foreground: np.ndarray, background: np.ndarr
     # A seed on the colony's very edge often lands a pixel outside it (reprojection error): as a
     # sure seed it teaches GrabCut's colony model the background's colours.
     sure = seeds[~_background_coloured(cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB), seeds, negatives)]
+    if on_ground is not None:
+        labels[on_ground] = cv2.GC_BGD
+        labels[raised] = cv2.GC_FGD
     labels[sure[:, 1], sure[:, 0]] = cv2.GC_FGD
     if not np.isin(labels, (cv2.GC_BGD, cv2.GC_PR_BGD)).any():
         logger.warning("colony seeds cover the whole %dx%d photo: its mask is full", width, height)
@@ -275,6 +307,13 @@ def grabcut_mask(image: np.ndarray, foreground: np.ndarray, background: np.ndarr
         mask = cv2.resize(mask, (width, height), interpolation=cv2.INTER_NEAREST)
     mask = _clean(cv2, mask.astype(bool))
     return mask if exclude is None else mask & ~exclude
+
+
+def card_small(cv2, exclude: np.ndarray, width: int, height: int) -> np.ndarray:
+    """A full-size pixel map at GrabCut's working size."""
+    if exclude.shape == (height, width):
+        return exclude
+    return cv2.resize(exclude.astype(np.uint8), (width, height), interpolation=cv2.INTER_NEAREST).astype(bool)
 
 
 def _outside(pixels: np.ndarray, exclude: np.ndarray) -> np.ndarray:
@@ -324,7 +363,8 @@ def auto_masks(images: list[np.ndarray], cameras: list[Camera] | None = None,
     if cameras is not None and len(cameras) != len(images):
         raise CoralmeterError(f"{len(images)} photos but {len(cameras)} cameras: give one camera per photo")
     seeds = _Seeds(points, cameras) if cameras is not None and points is not None else None
-    masks, methods, rejected = [], [], []
+    masks: list[np.ndarray | None] = []
+    methods, rejected = [], []
     for index, image in enumerate(images):
         plain = backdrop_mask(image)
         projected = seeds.project(cameras[index]) if seeds is not None else None
@@ -342,8 +382,15 @@ def auto_masks(images: list[np.ndarray], cameras: list[Camera] | None = None,
         if projected is None:
             raise CoralmeterError(f"photo {index} has no plain backdrop, so its mask needs the cameras and sparse points "
                                   "of structure from motion: run the reconstruction first, or give masks of your own")
-        masks.append(grabcut_mask(image, *projected, exclude=card))
+        masks.append(None)
         methods.append("grabcut")
+    # The ground-plane test compares photos with each other: only those on the natural background.
+    natural = [index for index, method in enumerate(methods) if method == "grabcut"]
+    if natural:
+        agreement = seeds.agreement([images[index] for index in natural], [cameras[index] for index in natural])
+        for index, found in zip(natural, agreement):
+            card = None if exclude is None else exclude[index]
+            masks[index] = grabcut_mask(images[index], *seeds.project(cameras[index]), exclude=card, agreement=found)
     areas = [float(mask.mean()) for mask in masks]
     report: dict[str, Any] = {"method": methods, "area_fraction": areas, "suspicious": _suspicious(areas),
                               "backdrop_rejected": rejected}
@@ -371,6 +418,16 @@ class _Seeds:
         foot = FOOT_RADIUS * GROUND_TOLERANCE * _median_distance(cameras)
         at_foot = np.isfinite(cKDTree(self.colony).query(ground, distance_upper_bound=foot)[0])
         self.foot, self.background = ground[at_foot], ground[~at_foot]
+        self.ground = ground_plane(points, cameras)
+
+    def agreement(self, images: list[np.ndarray], cameras: list[Camera]) -> list[tuple[np.ndarray, np.ndarray] | None]:
+        """Per photo, ``ground_agreement``'s ground and raised pixels (None each without a ground plane)."""
+        if self.ground is None:
+            return [None] * len(images)
+        normal, offset, _ = self.ground
+        heights = self.colony @ normal - offset
+        top = COLONY_TOP_MARGIN * float(np.quantile(heights, 0.99))
+        return ground_agreement(images, cameras, self.ground, top)
 
     def project(self, camera: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Colony, background and foot seeds in the camera's photo, in ``grabcut_mask``'s order.
@@ -579,15 +636,21 @@ def _background_coloured(lab: np.ndarray, seeds: np.ndarray, negatives: np.ndarr
     return is_background[index[:, 1:]].mean(axis=1) > 0.5
 
 
-def _seed_bands(cv2, seeds: np.ndarray, height: int, width: int) -> tuple[np.ndarray, float, float]:
+def _seed_bands(cv2, seeds: np.ndarray, height: int, width: int,
+                extra: np.ndarray | None = None) -> tuple[np.ndarray, float, float]:
     """Distance of every pixel to the nearest seed, and the radii of the probable-colony and probable-background bands.
 
+    ``extra`` pixels count as seeds for the distance but not for the spacing the radii follow
+    (they are dense where the sparse seeds are not).
+
     Shape:
-        seeds: (N, 2) pixel indices (column, row), N >= 1.
+        seeds: (N, 2) pixel indices (column, row), N >= 1; extra: (H, W) bool.
         returns: (H, W) float32 distances, pixels; near and far radii, pixels.
     """
     seed_image = np.ones((height, width), dtype=np.uint8)
     seed_image[seeds[:, 1], seeds[:, 0]] = 0
+    if extra is not None:
+        seed_image[extra] = 0
     spacing = _spacing(seeds)
     near = max(2.0, PROBABLE_COLONY_BAND * spacing)
     far = max(SURE_BACKGROUND_SHARE * np.hypot(height, width), PROBABLE_BACKGROUND_BAND * spacing)
@@ -611,6 +674,14 @@ def _contradiction(mask: np.ndarray, colony_uv: np.ndarray) -> str | None:
     if share > CONTRADICTED_SHARE:
         return f"lies {100 * share:.0f} % far from every colony point"
     return None
+
+
+def _frame_radius(cameras: list[Camera], centre: np.ndarray) -> float:
+    """The radius about ``centre`` within which colony lies: a margin beyond what the cameras frame there."""
+    distances = np.array([np.linalg.norm(camera.position - centre) for camera in cameras])
+    half_fov = np.array([min(np.arctan(camera.width / (2 * camera.fl_x)), np.arctan(camera.height / (2 * camera.fl_y)))
+                         for camera in cameras])
+    return FRAME_MARGIN * float(np.median(distances * np.tan(half_fov)))
 
 
 def _median_distance(cameras: list[Camera]) -> float:
@@ -642,3 +713,135 @@ def _suspicious(areas: list[float]) -> list[dict[str, Any]]:
         if reason:
             flagged.append({"photo": photo, "area_fraction": area, "reason": reason})
     return flagged
+
+
+def ground_agreement(images: list[np.ndarray], cameras: list[Camera], ground: tuple[np.ndarray, float, float],
+                     top: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per photo, which pixels lie on the ground plane and which stand clearly off it.
+
+    Each photo's neighbours (the cameras nearest it) are warped into it through the ground
+    plane: where the ground shows, the warped neighbours match the photo (normalised cross
+    correlation of a small window); where something stands off the plane (the colony), its
+    parallax makes every neighbour disagree. A pixel is ground when some neighbour agrees
+    (the ground the colony hides from one side shows from the other), raised when every
+    neighbour that sees it disagrees. Pixels without texture, and those whose ray misses the
+    ground or leaves the neighbours' photos, are neither: GrabCut decides there.
+
+    Args:
+        images: the photos, RGB (or grey) uint8, all of one camera's size each.
+        cameras: their cameras, scene axes (+Z up).
+        ground: the ground plane, as ``ground_plane`` returns it.
+        top: height of the colony's top above the ground: only pixels whose ray passes
+            through the colony's cylinder (the frame radius about where the cameras look, up
+            to this height) may be raised.
+
+    Shape:
+        images: each (H, W, 3) or (H, W).
+        returns: per photo, ``(on_ground, raised)``, each (H, W) bool at the photo's size.
+    """
+    cv2 = _cv2()
+    normal, offset, _ = ground
+    if len(cameras) < 2:
+        return [(np.zeros(image.shape[:2], bool), np.zeros(image.shape[:2], bool)) for image in images]
+    small, greys = [], []
+    for image, camera in zip(images, cameras):
+        shrink = min(1.0, AGREEMENT_MAX_SIDE / max(camera.width, camera.height))
+        size = (max(1, round(camera.width * shrink)), max(1, round(camera.height * shrink)))
+        grey = cv2.cvtColor(_rgb(image), cv2.COLOR_RGB2GRAY)
+        greys.append(cv2.resize(grey, size, interpolation=cv2.INTER_AREA).astype(np.float32))
+        small.append(camera.resized(*size))
+    positions = np.array([camera.position for camera in cameras])
+    count = min(AGREEMENT_NEIGHBOURS, len(cameras) - 1)
+    centre = axes_meeting_point(cameras)
+    if centre is None:
+        return [(np.zeros(image.shape[:2], bool), np.zeros(image.shape[:2], bool)) for image in images]
+    radius = _frame_radius(cameras, centre)
+    erode = np.ones((AGREEMENT_ERODE, AGREEMENT_ERODE), np.uint8)
+    results = []
+    for index, (camera, grey) in enumerate(zip(small, greys)):
+        height, width = grey.shape
+        origins, directions = camera.pixel_rays()
+        along = directions @ normal
+        with np.errstate(divide="ignore", invalid="ignore"):
+            reach = (offset - origins @ normal) / along
+        hits = np.isfinite(reach) & (reach > 0)
+        points = origins + np.where(hits, reach, 0.0)[:, None] * directions
+        mean, spread = _window_stats(cv2, grey)
+        textured = spread > AGREEMENT_TEXTURE_MIN
+        # Neighbours seen from the colony at a wide angle see other parts of the ground hidden
+        # (between branches, behind the base): their disagreement is not parallax.
+        nearest = [other for other in np.argsort(np.linalg.norm(positions - positions[index], axis=1))[1 : count + 1]
+                   if _angle(positions[other] - centre, positions[index] - centre) <= AGREEMENT_MAX_ANGLE_DEG]
+        best = np.full((height, width), -np.inf, dtype=np.float32)
+        seen = np.zeros((height, width), dtype=bool)
+        for other in nearest:
+            uv, depth = small[other].project(points)
+            valid = hits & (depth > 0)
+            # remap's coordinates put a pixel's centre on its index; project's on index + 0.5
+            map_u = np.where(valid, uv[:, 0] - 0.5, -1e6).reshape(height, width).astype(np.float32)
+            map_v = np.where(valid, uv[:, 1] - 0.5, -1e6).reshape(height, width).astype(np.float32)
+            warped = cv2.remap(greys[other], map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                               borderValue=-1.0)
+            inside = cv2.erode((warped >= 0).astype(np.uint8), np.ones((AGREEMENT_WINDOW, AGREEMENT_WINDOW), np.uint8)) > 0
+            warped_mean, warped_spread = _window_stats(cv2, warped)
+            product = cv2.boxFilter(grey * warped, -1, (AGREEMENT_WINDOW, AGREEMENT_WINDOW))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ncc = (product - mean * warped_mean) / (spread * warped_spread)
+            ncc = np.where(inside & np.isfinite(ncc), ncc, -np.inf)
+            best = np.maximum(best, ncc)
+            seen |= inside
+        # A window straddling the colony's edge disagrees although part of it is ground: both
+        # verdicts are drawn in a little (not by the whole window: thin branches would go).
+        on_ground = cv2.erode((textured & (best >= AGREEMENT_GROUND)).astype(np.uint8), erode) > 0
+        raised = cv2.erode((textured & seen & (best < AGREEMENT_RAISED)).astype(np.uint8), erode) > 0
+        raised &= _through_cylinder(origins, directions, normal, offset, centre, radius, top).reshape(height, width)
+        size = (cameras[index].width, cameras[index].height)
+        results.append(tuple(cv2.resize(part.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST).astype(bool)
+                             for part in (on_ground, raised)))
+    return results
+
+
+def _angle(a: np.ndarray, b: np.ndarray) -> float:
+    """Angle between two vectors, degrees."""
+    cosine = float(a @ b) / max(float(np.linalg.norm(a) * np.linalg.norm(b)), 1e-300)
+    return float(np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0))))
+
+
+def _through_cylinder(origins: np.ndarray, directions: np.ndarray, normal: np.ndarray, offset: float,
+                      centre: np.ndarray, radius: float, top: float) -> np.ndarray:
+    """Which rays pass within ``radius`` of the vertical axis through ``centre`` between the ground and ``top`` above it.
+
+    Shape:
+        origins, directions: (N, 3); normal, centre: (3,).
+        returns: (N,) bool.
+    """
+    relative = origins - centre
+    flat_origin = relative - np.outer(relative @ normal, normal)
+    flat_direction = directions - np.outer(directions @ normal, normal)
+    rise = directions @ normal
+    height = origins @ normal - offset
+    with np.errstate(divide="ignore", invalid="ignore"):
+        low, high = (0.0 - height) / rise, (top - height) / rise
+    first = np.where(rise != 0, np.minimum(low, high), np.where((height >= 0) & (height <= top), 0.0, np.inf))
+    last = np.where(rise != 0, np.maximum(low, high), np.where((height >= 0) & (height <= top), np.inf, -np.inf))
+    first = np.maximum(first, 0.0)
+    squared = np.einsum("ij,ij->i", flat_direction, flat_direction)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        nearest = -np.einsum("ij,ij->i", flat_origin, flat_direction) / squared
+    nearest = np.where(squared > 0, nearest, first)
+    along = np.clip(nearest, first, np.minimum(last, 1e30))
+    closest = flat_origin + along[:, None] * flat_direction
+    return (first <= last) & (np.linalg.norm(closest, axis=1) <= radius)
+
+
+def _window_stats(cv2, grey: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and standard deviation of the grey levels in a window about every pixel.
+
+    Shape:
+        grey: (H, W) float32.
+        returns: two (H, W) float32.
+    """
+    window = (AGREEMENT_WINDOW, AGREEMENT_WINDOW)
+    mean = cv2.boxFilter(grey, -1, window)
+    square = cv2.boxFilter(grey * grey, -1, window)
+    return mean, np.sqrt(np.maximum(square - mean * mean, 0.0))
