@@ -193,6 +193,7 @@ def test_auto_masks_picks_the_method_per_photo_and_reports(scene, seabed):
     assert report["method"] == ["backdrop", "grabcut", "backdrop", "grabcut"]
     assert [round(area, 6) for area in report["area_fraction"]] == [round(float(m.mean()), 6) for m in found]
     assert report["colony_points"] > 0 and report["suspicious"] == [] and report["backdrop_rejected"] == []
+    assert report["ground_agreement_photos"] == 0  # eight views are too far apart to compare
     assert min(iou(mask, truth) for mask, truth in zip(found, scene.truths)) >= 0.85
 
 
@@ -295,7 +296,7 @@ def test_through_cylinder_follows_the_geometry():
 def test_auto_masks_on_a_reef_floor_gain_from_the_ground_agreement(reef):
     """Pale coral on pale sand: colour alone confuses them; the ground plane's agreement does not."""
     found, report = auto_masks(reef.images, reef.cameras, reef.points)
-    assert set(report["method"]) == {"grabcut"}
+    assert set(report["method"]) == {"grabcut"} and report["ground_agreement_photos"] == len(reef.images)
     seeds = masks._Seeds(reef.points, reef.cameras)
     colour_only = [grabcut_mask(photo, *seeds.project(camera)) for photo, camera in zip(reef.images, reef.cameras)]
     with_agreement = [iou(mask, truth) for mask, truth in zip(found, reef.truths)]

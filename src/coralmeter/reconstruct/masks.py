@@ -5,7 +5,10 @@ by its colour distance to the backdrop, which is estimated from the image border
 (quadratic) field so uneven light and vignetting do not show as coral. A colony on the reef
 has no such border: there the sparse points of structure from motion tell which pixels are
 colony (points above the ground plane near where the cameras look) and which are not (the
-ground), and GrabCut grows the mask from those seeds.
+ground), and GrabCut grows the mask from those seeds. Dense seeds come from the ground plane
+itself: a photo's neighbours, warped into it through the plane, match it where it shows the
+ground and disagree with it where something stands off the plane, so ground is told from
+colony even where their colours are alike (pale coral on pale sand).
 
 The backdrop threshold sits just above the noise, not midway between backdrop and colony, so
 pixels that mix the two at the colony's edge count as colony: a silhouette a little too large
@@ -354,7 +357,9 @@ def auto_masks(images: list[np.ndarray], cameras: list[Camera] | None = None,
         ``area_fraction`` per photo, ``suspicious`` (photos whose mask is empty, full, or of an
         area far from the median mask's, each ``{"photo", "area_fraction", "reason"}``),
         ``backdrop_rejected`` (``{"photo", "reason"}`` for backdrop masks the points
-        contradicted) and, with points, ``colony_points`` (how many lie on the colony).
+        contradicted) and, with points, ``colony_points`` (how many lie on the colony) and
+        ``ground_agreement_photos`` (GrabCut photos the ground plane's agreement spoke in: those
+        with a ground plane and a near neighbour).
 
     Raises:
         CoralmeterError: when a photo has no plain backdrop and cameras or points are missing,
@@ -386,9 +391,11 @@ def auto_masks(images: list[np.ndarray], cameras: list[Camera] | None = None,
         methods.append("grabcut")
     # The ground-plane test compares photos with each other: only those on the natural background.
     natural = [index for index, method in enumerate(methods) if method == "grabcut"]
+    agreeing = 0
     if natural:
         agreement = seeds.agreement([images[index] for index in natural], [cameras[index] for index in natural])
         for index, found in zip(natural, agreement):
+            agreeing += found is not None and bool(found[0].any() or found[1].any())
             card = None if exclude is None else exclude[index]
             masks[index] = grabcut_mask(images[index], *seeds.project(cameras[index]), exclude=card, agreement=found)
     areas = [float(mask.mean()) for mask in masks]
@@ -396,6 +403,7 @@ def auto_masks(images: list[np.ndarray], cameras: list[Camera] | None = None,
                               "backdrop_rejected": rejected}
     if seeds is not None:
         report["colony_points"] = len(seeds.colony)
+        report["ground_agreement_photos"] = agreeing
     for entry in report["suspicious"]:
         logger.warning("photo %d: mask %s (%.1f %% of the photo)", entry["photo"], entry["reason"],
                        100 * entry["area_fraction"])
