@@ -295,10 +295,17 @@ def grabcut_mask(image: np.ndarray, foreground: np.ndarray, background: np.ndarr
     labels[negatives[:, 1], negatives[:, 0]] = cv2.GC_BGD
     # A seed on the colony's very edge often lands a pixel outside it (reprojection error): as a
     # sure seed it teaches GrabCut's colony model the background's colours.
-    sure = seeds[~_background_coloured(cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB), seeds, negatives)]
+    lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB)
+    sure = seeds[~_background_coloured(lab, seeds, negatives)]
     if on_ground is not None:
         labels[on_ground] = cv2.GC_BGD
-        labels[raised] = cv2.GC_FGD
+        rows, columns = np.nonzero(raised)
+        # Ground seen through a gap between branches is hidden from the neighbours, so it looks
+        # raised: raised pixels coloured like the ground are left to GrabCut.
+        ground_rows, ground_columns = np.nonzero(on_ground)
+        doubtful = _coloured_like(lab, np.c_[columns, rows], sure,
+                                  np.concatenate([negatives, np.c_[ground_columns, ground_rows]]))
+        labels[rows, columns] = np.where(doubtful, cv2.GC_PR_FGD, cv2.GC_FGD)
     labels[sure[:, 1], sure[:, 0]] = cv2.GC_FGD
     if not np.isin(labels, (cv2.GC_BGD, cv2.GC_PR_BGD)).any():
         logger.warning("colony seeds cover the whole %dx%d photo: its mask is full", width, height)
@@ -642,6 +649,29 @@ def _background_coloured(lab: np.ndarray, seeds: np.ndarray, negatives: np.ndarr
     # The nearest reference of a colony seed is the seed itself: skip it.
     _, index = cKDTree(references).query(colours, k=k + 1)
     return is_background[index[:, 1:]].mean(axis=1) > 0.5
+
+
+def _coloured_like(lab: np.ndarray, queries: np.ndarray, colony: np.ndarray, negatives: np.ndarray,
+                   samples: int = 4000) -> np.ndarray:
+    """Which query pixels have a colour more like the negatives' than the colony seeds' (k nearest neighbours).
+
+    Up to ``samples`` of each reference set vote, as many negatives as colony seeds.
+
+    Shape:
+        lab: (H, W, 3) uint8 Lab image; queries, colony, negatives: (N, 2), (C, 2), (M, 2) pixel indices (column, row).
+        returns: (N,) bool.
+    """
+    if len(queries) == 0 or len(colony) == 0 or len(negatives) == 0:
+        return np.zeros(len(queries), dtype=bool)
+    rng = np.random.default_rng(0)
+    count = min(samples, len(colony), len(negatives))
+    colony = colony[rng.choice(len(colony), count, replace=False)]
+    negatives = negatives[rng.choice(len(negatives), count, replace=False)]
+    references = np.concatenate([lab[colony[:, 1], colony[:, 0]], lab[negatives[:, 1], negatives[:, 0]]]).astype(np.float32)
+    is_background = np.r_[np.zeros(count, dtype=bool), np.ones(count, dtype=bool)]
+    k = min(COLOUR_NEIGHBOURS, len(references))
+    _, index = cKDTree(references).query(lab[queries[:, 1], queries[:, 0]].astype(np.float32), k=k)
+    return is_background[index.reshape(len(queries), -1)].mean(axis=1) > 0.5
 
 
 def _seed_bands(cv2, seeds: np.ndarray, height: int, width: int,
