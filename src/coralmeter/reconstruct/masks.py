@@ -261,11 +261,9 @@ def grabcut_mask(image: np.ndarray, foreground: np.ndarray, background: np.ndarr
     maybe = _pixels(np.empty((0, 2)) if probable is None else probable, shrink, small_height, small_width)
     on_ground = raised = None
     if agreement is not None:
-        on_ground, raised = (part if shrink == 1.0 else
-                             cv2.resize(part.astype(np.uint8), (small_width, small_height),
-                                        interpolation=cv2.INTER_NEAREST).astype(bool) for part in agreement)
+        on_ground, raised = (_at_size(cv2, part, small_width, small_height) for part in agreement)
         if exclude is not None:
-            raised = raised & ~card_small(cv2, exclude, small_width, small_height)
+            raised = raised & ~_at_size(cv2, exclude, small_width, small_height)
     to_seed, near, far = _seed_bands(cv2, np.concatenate([seeds, maybe]), small_height, small_width)
     if raised is not None:
         # Raised pixels far from every colony point are something else (or noise on a calm ground).
@@ -283,7 +281,7 @@ def grabcut_mask(image: np.ndarray, foreground: np.ndarray, background: np.ndarr
         far_away &= hull == 0
     labels[far_away] = cv2.GC_BGD
     if exclude is not None:
-        labels[card_small(cv2, exclude, small_width, small_height)] = cv2.GC_BGD
+        labels[_at_size(cv2, exclude, small_width, small_height)] = cv2.GC_BGD
     if background is None:
         ring = np.zeros((small_height, small_width), dtype=bool)
         ring[0], ring[-1], ring[:, 0], ring[:, -1] = True, True, True, True
@@ -319,7 +317,7 @@ def grabcut_mask(image: np.ndarray, foreground: np.ndarray, background: np.ndarr
     return mask if exclude is None else mask & ~exclude
 
 
-def card_small(cv2, exclude: np.ndarray, width: int, height: int) -> np.ndarray:
+def _at_size(cv2, exclude: np.ndarray, width: int, height: int) -> np.ndarray:
     """A full-size pixel map at GrabCut's working size."""
     if exclude.shape == (height, width):
         return exclude
