@@ -68,12 +68,14 @@ def main() -> None:
     earlier = json.loads(report.read_text()) if report.is_file() else []
     done = {(r["form"], r["seed"]) for r in rows}
     report.write_text(json.dumps([r for r in earlier if (r["form"], r["seed"]) not in done] + rows, indent=2))
-    print("| form | seed | s | faces in → out | outcome | volume (scanline, inside) | area (scanline) |")
+    print("| form | seed | s | faces in → out | outcome | volume (scanline, inside[, lines through the crossing surface]) "
+          "| area (scanline) |")
     print("|---|---|---|---|---|---|---|")
     for r in rows:
         if r["outcome"] == "ok":
+            union = "" if r.get("union_volume") is None else f", {r['union_volume']:.4f}"
             print(f"| {r['form']} | {r['seed']} | {r['seconds']:.0f} | {r['faces_in']:,} → {r['faces_out']:,} | "
-                  f"{r['method']} | {r['volume_after']:.4f} ({r['scanline_volume']:.4f}, {r['inside_volume']:.4f}) | "
+                  f"{r['method']} | {r['volume_after']:.4f} ({r['scanline_volume']:.4f}, {r['inside_volume']:.4f}{union}) | "
                   f"{r['area_after']:.3f} ({r['scanline_area']:.3f}) |")
         else:
             print(f"| {r['form']} | {r['seed']} | {r['seconds']:.0f} | | refused: {r['reason'][:140]} | | |")

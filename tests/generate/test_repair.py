@@ -6,8 +6,9 @@ import trimesh
 
 from coralmeter.cli import main
 from coralmeter.errors import CoralmeterError
-from coralmeter.generate.geometry import normalise
+from coralmeter.generate.geometry import normalise, union_volume, winding_occupancy
 from coralmeter.generate.importer import prepare_mesh
+import coralmeter.generate.repair as repair_module
 from coralmeter.generate.repair import nearest_vertex_colours, repair, vertex_colours_of
 from coralmeter.io.dataset import Dataset
 from coralmeter.render.base import RenderConfig
@@ -54,14 +55,66 @@ def test_small_holes_are_capped_before_the_union_large_ones_are_not():
         repair(bowl)
 
 
-def test_a_single_body_that_overlaps_itself_is_refused():
+def test_a_single_body_that_crosses_itself_becomes_its_union():
     a = trimesh.creation.icosphere(3, radius=0.5)
     b = a.copy()
     b.apply_translation([0.5, 0.0, 0.0])  # shares four vertices with a: one body, closed, overlapping
     both = trimesh.util.concatenate([a, b])
     both.merge_vertices()
-    with pytest.raises(CoralmeterError, match="overlap or cross"):
-        repair(both)
+    assert both.body_count == 1
+    exact_volume, exact_area = _normalised_volume_area(trimesh.boolean.union([a, b], engine="manifold"))
+    mesh, report = repair(both)
+    assert report.method == "kept + crossings resolved" and mesh.is_volume
+    assert mesh.volume == pytest.approx(exact_volume, rel=0.005)
+    assert mesh.area == pytest.approx(exact_area, rel=0.01)
+    assert report.union_volume == pytest.approx(exact_volume, rel=0.01)
+    assert _normalised_volume_area(both)[0] > 1.1 * exact_volume  # the lens between them counted twice
+
+
+def test_the_winding_number_grid_is_the_union_and_leaves_out_inverted_voids():
+    lower, pitch, shape = np.array([-1.03, -1.07, -1.01]), 0.05, (42, 42, 42)
+    nodes = lower + np.stack(np.meshgrid(*(np.arange(n) for n in shape), indexing="ij"), axis=-1) * pitch
+    first = trimesh.creation.box((1.2, 0.8, 0.6))
+    second = trimesh.creation.box((0.5, 1.4, 1.0))
+    second.apply_translation([0.4, 0.1, -0.2])
+    void = trimesh.creation.box((0.4, 0.3, 0.2))
+    void.invert()  # faces turned inwards: a cavity of the first box
+    grid = winding_occupancy(trimesh.util.concatenate([first, second, void]), lower, pitch, shape)
+
+    def in_box(box):
+        half = box.extents / 2.0
+        return (np.abs(nodes - box.bounds.mean(axis=0)) < half).all(axis=-1)
+
+    expected = (in_box(first) | in_box(second)) & ~(in_box(void) & ~in_box(second))
+    assert grid.sum() > 1000 and np.array_equal(grid, expected)
+
+
+def _plate_with_fins(fin: float) -> trimesh.Trimesh:
+    """A plate with a fin ``fin`` thick welded at each corner, crossing it: one closed body."""
+    parts = [trimesh.creation.box((1.0, 1.0, 0.05))]
+    for sx in (-1, 1):
+        for sy in (-1, 1):
+            fin_box = trimesh.creation.box((fin, 0.8, 0.8))
+            # its corner on the plate's corner (sx / 2, sy / 2, -0.025)
+            fin_box.apply_translation([sx * (0.5 - fin / 2), sy * 0.1, 0.375])
+            fin_box.vertices[np.argmin(np.linalg.norm(fin_box.vertices - [sx * 0.5, sy * 0.5, -0.025], axis=1))] = \
+                [sx * 0.5, sy * 0.5, -0.025]
+            parts.append(fin_box)
+    mesh = trimesh.util.concatenate(parts)
+    mesh.merge_vertices()
+    return mesh
+
+
+def test_a_crossing_union_keeps_walls_a_few_cells_thick_and_refuses_thinner_ones(monkeypatch):
+    plate = _plate_with_fins(0.05)
+    assert plate.body_count == 1
+    mesh, report = repair(plate)
+    assert report.method == "kept + crossings resolved"
+    assert mesh.volume == pytest.approx(report.union_volume, rel=0.02)
+    assert union_volume(plate) < 0.97 * plate.volume  # the fins' feet inside the plate counted twice
+    monkeypatch.setattr(repair_module, "WRAP_RESOLUTIONS", (12, 12))  # cells wider than the fins
+    with pytest.raises(CoralmeterError, match="walls thinner than a cell"):
+        repair(plate)
 
 
 def test_cubes_touching_along_an_edge_keep_their_volume():

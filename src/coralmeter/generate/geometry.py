@@ -70,18 +70,33 @@ def _cast(vertices: np.ndarray, faces: np.ndarray, spacing: float, radius: float
     Returns:
         (spacing² × Σ signed exit/entry depth, number of crossings).
     """
-    triangles = vertices[faces]
+    _, _, depth, exits = line_crossings(vertices[faces], -radius + offset * spacing, spacing)
+    return float(spacing * spacing * np.sum(np.where(exits, depth, -depth))), len(depth)
+
+
+def line_crossings(triangles: np.ndarray, origin: np.ndarray, spacing: float
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Where lines parallel to +Z at (x, y) = origin + (i, j) * spacing cross the triangles.
+
+    A line through a triangle's edge or corner exactly is missed (the lines are offset from
+    the vertices in practice).
+
+    Shape:
+        triangles: (F, 3, 3).
+        returns: i, j (line indices, may be negative), z of the crossing and whether the
+        triangle faces +Z (an exit from an outward-wound solid), each (H,).
+    """
     xy = triangles[:, :, :2]
-    start = np.ceil((xy.min(axis=1) + radius) / spacing - offset).astype(np.int64)
-    stop = np.floor((xy.max(axis=1) + radius) / spacing - offset).astype(np.int64)
+    start = np.ceil((xy.min(axis=1) - origin) / spacing).astype(np.int64)
+    stop = np.floor((xy.max(axis=1) - origin) / spacing).astype(np.int64)
     size = np.clip(stop - start + 1, 0, None)
     counts = size[:, 0] * size[:, 1]
-    owner = np.repeat(np.arange(len(faces)), counts)
+    owner = np.repeat(np.arange(len(triangles)), counts)
     rank = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
     i = start[owner, 0] + rank % np.maximum(size[owner, 0], 1)
     j = start[owner, 1] + rank // np.maximum(size[owner, 0], 1)
-    px = -radius + (i + offset[0]) * spacing
-    py = -radius + (j + offset[1]) * spacing
+    px = origin[0] + i * spacing
+    py = origin[1] + j * spacing
     a, b, c = (triangles[owner, k] for k in range(3))
     # Edge functions: all three share the sign of the triangle's projected area when the line
     # passes inside it; that sign says whether the triangle faces +Z (an exit) or -Z (an entry).
@@ -91,7 +106,67 @@ def _cast(vertices: np.ndarray, faces: np.ndarray, spacing: float, radius: float
     total = w0 + w1 + w2
     hit = ((w0 > 0) & (w1 > 0) & (w2 > 0)) | ((w0 < 0) & (w1 < 0) & (w2 < 0))
     depth = (w0 * a[:, 2] + w1 * b[:, 2] + w2 * c[:, 2])[hit] / total[hit]
-    return float(spacing * spacing * np.sum(np.sign(total[hit]) * depth)), int(hit.sum())
+    return i[hit], j[hit], depth, total[hit] > 0
+
+
+def union_volume(mesh: trimesh.Trimesh, directions: int = 3, lines: int = 512, seed: int = 0) -> float:
+    """Volume of the points of nonzero winding number of a closed mesh that may cross itself.
+
+    Along each of ``lines``² parallel lines (as in :func:`scanline_estimates`), the crossings
+    are sorted and counted (entries +1, exits -1); the length where the count is not zero is
+    inside. Overlaps count once, as in a boolean union, and a wall thinner than any grid is
+    measured at its true share of the lines, so this checks a union made on a grid.
+    """
+    rng = np.random.default_rng(seed)
+    centre = mesh.bounds.mean(axis=0)
+    vertices = np.asarray(mesh.vertices, float) - centre
+    radius = float(np.linalg.norm(vertices, axis=1).max())
+    spacing = 2.0 * radius / lines
+    volumes = []
+    for direction in _half_sphere(directions) @ _random_rotation(rng).T:
+        projected = (vertices @ _frame(direction).T)[np.asarray(mesh.faces)]
+        i, j, depth, exits = line_crossings(projected, -radius + rng.uniform(0.0, 1.0, size=2) * spacing, spacing)
+        line = (i - i.min(initial=0)) * (lines + 2) + (j - j.min(initial=0))
+        order = np.lexsort((depth, line))
+        line, depth, step = line[order], depth[order], np.where(exits[order], -1, 1)
+        count = np.cumsum(step)
+        # the count after each crossing, within its line (each line starts from zero)
+        first = np.r_[True, line[1:] != line[:-1]]
+        count -= np.repeat(count[first] - step[first], np.diff(np.r_[np.flatnonzero(first), len(line)]))
+        within = (line[1:] == line[:-1]) & (count[:-1] != 0)
+        volumes.append(spacing * spacing * float(np.sum((depth[1:] - depth[:-1])[within])))
+    return float(np.mean(volumes))
+
+
+def winding_occupancy(mesh: trimesh.Trimesh, lower: np.ndarray, pitch: float, shape: tuple[int, int, int]) -> np.ndarray:
+    """Which nodes lower + (i, j, k) * pitch of a grid lie inside a closed mesh that may cross itself.
+
+    A node is inside when its winding number is not zero (the nonzero rule): where parts of the
+    surface pass through each other, the solid is their union, as a boolean union would make it;
+    a body turned inside out (winding -1) is a body, a void inside a body (1 - 1) is a void.
+    The winding number is counted along lines parallel to +Z through the nodes (entries +1, exits
+    -1). A line that slips through a gap between triangles does not close (its count does not
+    return to zero); it takes its neighbours' occupancy instead.
+
+    Shape:
+        returns: bool (shape).
+    """
+    triangles = np.asarray(mesh.vertices, float)[np.asarray(mesh.faces)]
+    i, j, depth, exits = line_crossings(triangles, np.asarray(lower[:2], float), pitch)
+    k = np.ceil((depth - lower[2]) / pitch).astype(np.int64)
+    keep = (i >= 0) & (i < shape[0]) & (j >= 0) & (j < shape[1])
+    step = np.zeros(shape, dtype=np.int16)
+    np.add.at(step, (i[keep], j[keep], np.clip(k[keep], 0, shape[2] - 1)), np.where(exits[keep], -1, 1).astype(np.int16))
+    winding = np.cumsum(step, axis=2, dtype=np.int16)
+    inside = winding != 0
+    leaky = winding[:, :, -1] != 0
+    if leaky.any():
+        beside = np.zeros(shape, dtype=np.int16)
+        closed = ~leaky
+        for shift in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            beside += np.roll(inside & closed[:, :, None], shift, axis=(0, 1))
+        inside[leaky] = beside[leaky] >= 2
+    return inside
 
 
 def _half_sphere(count: int) -> np.ndarray:

@@ -16,6 +16,14 @@ plays in the paper:
 3. each vertex is moved onto the nearest sample of the original surface, so the wrap follows
    the surface to within a fraction of a voxel instead of lying half a voxel outside.
 
+A closed surface that passes through itself (a tube bent back through its own wall; bodies
+welded at a few vertices; Infinigen's table and tube corals) is neither a volume nor a set of
+bodies a union can take apart: its divergence volume counts the overlaps twice. It becomes its
+union (:func:`resolve_crossings`): the points of positive winding number, counted along grid
+lines, meshed by marching cubes and moved back onto the outward-facing parts of the surface;
+refused when its volume differs by more than 3 % from the volume that lines cast through the
+surface find inside it (walls thinner than a cell are lost or thickened on the grid).
+
 A wrap is refused when it cannot be right: when most of the wrapped volume lies within one
 voxel of the surface (thin sheets or open shells, which a wrap inflates to a voxel's
 thickness). Any result is refused when it disagrees with independent estimates of its own
@@ -39,7 +47,7 @@ from skimage.measure import marching_cubes
 
 from coralmeter.errors import CoralmeterError
 from coralmeter.generate.field import MAX_FACES, face_components, largest_shell, separate_touching
-from coralmeter.generate.geometry import normalise, scanline_estimates
+from coralmeter.generate.geometry import normalise, scanline_estimates, union_volume, winding_occupancy
 
 log = logging.getLogger(__name__)
 
@@ -92,6 +100,9 @@ class RepairReport:
     wrap_resolution: int | None = None
     interior_share: float | None = None
     """Wrap only: share of the wrapped volume more than one voxel from the surface."""
+    union_volume: float | None = None
+    """Crossings resolved only: the volume that lines cast through the self-crossing surface
+    find inside it (overlaps once), before it was made a union on a grid."""
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -320,6 +331,58 @@ def wrap(mesh: trimesh.Trimesh, resolution: int, seed: int = 0) -> tuple[trimesh
     return wrapped, share
 
 
+def _crosses(volume: float, inside_volume: float, inside_error: float) -> bool:
+    """Whether a closed mesh's divergence volume disagrees with the share of points inside it:
+    parts of its surface pass through each other (overlaps counted twice, or inside out)."""
+    return abs(inside_volume - volume) > 3.0 * inside_error + SCANLINE_TOLERANCE["volume"] * volume
+
+
+def resolve_crossings(mesh: trimesh.Trimesh, resolution: int, seed: int = 0) -> tuple[trimesh.Trimesh, float]:
+    """The union of a closed surface that passes through itself, as one manifold surface.
+
+    A closed, consistently wound surface whose parts cross each other (a tube bent back
+    through its own wall, two bodies welded at a few vertices) has a well-defined inside: the
+    points of positive winding number. That set is found on a grid of ``resolution`` cells
+    along the longest side (:func:`~coralmeter.generate.geometry.winding_occupancy`), meshed by
+    marching cubes, and every vertex is moved onto the nearest sample of the original surface
+    that faces the outside (a surface inside the union does not), so the result follows the
+    surface to within a fraction of a cell. Sheets of no thickness (faces back to back) enclose
+    nothing and are left out.
+
+    Shape:
+        returns: the union (closed, outward) and its volume on the grid (cells inside × cell
+        volume). A wall thinner than a cell is lost or thickened to a cell: compare the
+        union's volume with :func:`~coralmeter.generate.geometry.union_volume` of ``mesh``.
+
+    Raises:
+        CoralmeterError: when the grid sees no inside (every part thinner than a cell).
+    """
+    pitch = float(mesh.extents.max()) / resolution
+    # half a cell off the vertices, so that lines through the nodes miss the triangles' edges
+    lower = mesh.bounds[0] - (_PAD + 0.5) * pitch + 0.37 * pitch
+    shape = tuple(int(n) for n in np.ceil((mesh.bounds[1] + _PAD * pitch - lower) / pitch).astype(int) + 1)
+    inside = winding_occupancy(mesh, lower, pitch, shape)
+    if not inside.any():
+        raise CoralmeterError(f"the surface encloses no volume at {resolution} cells: its parts are thinner than a cell")
+    grid_volume = float(inside.sum()) * pitch ** 3
+    level = ndimage.gaussian_filter(inside.astype(np.float32), 0.35)
+    vertices, faces, _, _ = marching_cubes(level, 0.5, spacing=(pitch,) * 3)
+    vertices, faces = largest_shell(vertices + lower, faces)
+    count = int(min(_MAX_SAMPLES, mesh.area / (pitch / _SAMPLES_PER_CELL) ** 2))
+    samples, face = trimesh.sample.sample_surface(mesh, max(count, 1000), seed=seed)
+    # a sample faces the outside when a cell beyond it along its normal is outside the union
+    beyond = (samples + pitch * mesh.face_normals[face] - lower) / pitch
+    outer = ndimage.map_coordinates(level, beyond.T, order=1, mode="constant", cval=0.0) < 0.5
+    samples = samples[outer]
+    distance, nearest = cKDTree(samples).query(vertices, distance_upper_bound=1.5 * pitch, workers=-1)
+    close = np.isfinite(distance)
+    vertices[close] = samples[nearest[close]]
+    union = trimesh.Trimesh(vertices, faces, process=False)
+    if union.volume < 0:
+        union.invert()
+    return union, grid_volume
+
+
 def repair(mesh: trimesh.Trimesh, max_faces: int = MAX_FACES, resolution: int | None = None,
            allow_repair: bool = True, max_dropped_area: float = MAX_DROPPED_AREA) -> tuple[trimesh.Trimesh, RepairReport]:
     """A normalised closed volume from ``mesh`` (normalised here), with what was done.
@@ -383,9 +446,40 @@ def repair(mesh: trimesh.Trimesh, max_faces: int = MAX_FACES, resolution: int | 
         result.visual.vertex_colors = nearest_vertex_colours(mesh.vertices, colours, result.vertices)
     result = normalise(result)
     volume, area = float(result.volume), float(result.area)
-    scan_volume, scan_area = scanline_estimates(result, directions=24, lines=160)
     inside_volume, inside_error = monte_carlo_volume(result)
-    if abs(inside_volume - volume) > 3.0 * inside_error + SCANLINE_TOLERANCE["volume"] * volume:
+    union_estimate = None
+    if not method.startswith("wrap") and _crosses(volume, inside_volume, inside_error):
+        # a closed surface that passes through itself (parts of one body, or bodies the union
+        # could not take apart): its union, on a grid (a wrap that crosses itself is refused below)
+        crossed = result
+        expected = union_volume(crossed)
+        # the mesh's detail sets the grid; a finer one when walls thinner than its cells would
+        # change the volume
+        for used_resolution in sorted({wrap_resolution(mesh), WRAP_RESOLUTIONS[1]}):
+            resolved, _ = resolve_crossings(crossed, used_resolution)
+            if abs(resolved.volume - expected) <= SCANLINE_TOLERANCE["volume"] * expected:
+                break
+        else:
+            raise CoralmeterError(
+                f"the mesh's surface crosses itself, and its union at {used_resolution} cells has volume "
+                f"{resolved.volume:.4g} where lines cast through the surface find {expected:.4g} (walls thinner than a "
+                "cell); repair it by hand (e.g. a boolean union in Blender or MeshLab) and import again")
+        solid = _to_manifold(resolved.vertices, resolved.faces)
+        if solid is None:
+            raise CoralmeterError("the union of the self-crossing surface is not a manifold (internal error): report the mesh")
+        result = _from_manifold(solid, max_faces, tolerance, largest_only=True)
+        if colours is not None:
+            result.visual.vertex_colors = nearest_vertex_colours(
+                crossed.vertices, np.asarray(crossed.visual.vertex_colors), result.vertices)
+        scale = 1.0 / float(result.extents.max())
+        result = normalise(result)
+        union_estimate = expected * scale ** 3
+        method += " + crossings resolved"
+        volume, area = float(result.volume), float(result.area)
+        inside_volume, inside_error = monte_carlo_volume(result)
+    scan_volume, scan_area = scanline_estimates(result, directions=24, lines=160)
+    if _crosses(volume, inside_volume, inside_error) or (
+            union_estimate is not None and abs(volume - union_estimate) > SCANLINE_TOLERANCE["volume"] * union_estimate):
         raise CoralmeterError(f"after repair ({method}) the mesh's volume {volume:.4g} disagrees with the volume of the "
                               f"points inside it ({inside_volume:.4g}): parts of it overlap or cross; repair it by hand "
                               "(e.g. a boolean union in Blender or MeshLab) and import again")
@@ -393,7 +487,7 @@ def repair(mesh: trimesh.Trimesh, max_faces: int = MAX_FACES, resolution: int | 
                           faces_out=len(result.faces), area_before=area_before, volume_before=volume_before,
                           volume_after=volume, area_after=area, scanline_volume=scan_volume, scanline_area=scan_area,
                           inside_volume=inside_volume, inside_error=inside_error,
-                          wrap_resolution=used_resolution, interior_share=share)
+                          wrap_resolution=used_resolution, interior_share=share, union_volume=union_estimate)
     for name, value, estimate in (("volume", volume, scan_volume), ("surface_area", area, scan_area)):
         if abs(value - estimate) > SCANLINE_TOLERANCE[name] * estimate:
             raise CoralmeterError(f"after repair ({method}) the mesh's {name} {value:.4g} disagrees with an independent "
