@@ -478,8 +478,12 @@ def repair(mesh: trimesh.Trimesh, max_faces: int = MAX_FACES, resolution: int | 
         volume, area = float(result.volume), float(result.area)
         inside_volume, inside_error = monte_carlo_volume(result)
     scan_volume, scan_area = scanline_estimates(result, directions=24, lines=160)
-    if _crosses(volume, inside_volume, inside_error) or (
-            union_estimate is not None and abs(volume - union_estimate) > SCANLINE_TOLERANCE["volume"] * union_estimate):
+    if union_estimate is not None and abs(volume - union_estimate) > SCANLINE_TOLERANCE["volume"] * union_estimate:
+        raise CoralmeterError(f"after repair ({method}) the mesh's volume {volume:.4g} differs from the {union_estimate:.4g} "
+                              f"that lines cast through the self-crossing surface find inside it (reduced to {max_faces} "
+                              "faces, its thin walls thinned); repair it by hand (e.g. a boolean union in Blender or "
+                              "MeshLab) and import again")
+    if _crosses(volume, inside_volume, inside_error):
         raise CoralmeterError(f"after repair ({method}) the mesh's volume {volume:.4g} disagrees with the volume of the "
                               f"points inside it ({inside_volume:.4g}): parts of it overlap or cross; repair it by hand "
                               "(e.g. a boolean union in Blender or MeshLab) and import again")
