@@ -21,8 +21,9 @@ welded at a few vertices; Infinigen's table and tube corals) is neither a volume
 bodies a union can take apart: its divergence volume counts the overlaps twice. It becomes its
 union (:func:`resolve_crossings`): the points of positive winding number, counted along grid
 lines, meshed by marching cubes and moved back onto the outward-facing parts of the surface;
-refused when its volume differs by more than 3 % from the volume that lines cast through the
-surface find inside it (walls thinner than a cell are lost or thickened on the grid).
+refused when its volume differs by more than 5 % from the volume that lines cast through the
+surface find inside it (walls thinner than a cell are lost or thickened on the grid); it keeps up
+to four times the face budget, which thin walls on a grid need.
 
 A wrap is refused when it cannot be right: when most of the wrapped volume lies within one
 voxel of the surface (thin sheets or open shells, which a wrap inflates to a voxel's
@@ -58,6 +59,13 @@ MIN_INTERIOR_SHARE = 0.5
 its volume is refused: its volume is set by the voxel size, not by the colony."""
 SCANLINE_TOLERANCE = {"volume": 0.03, "surface_area": 0.05}
 """Largest relative disagreement with the independent scanline estimate of the result."""
+MAX_UNION_CHANGE = 0.05
+"""Largest relative change of volume that making a self-crossing surface a union on a grid may
+cause, against the volume lines cast through the surface find inside it (thin walls, a few cells
+thick on the grid, lose a little to marching cubes)."""
+CROSSING_FACE_FACTOR = 4
+"""A self-crossing surface made a union keeps this many times the face budget: marching cubes
+on a fine grid gives millions of faces, and its thin walls thin when reduced much further."""
 BODY_WRAP_RESOLUTION = 48
 """Grid cells along a broken body's longest side when it is wrapped on its own."""
 MAX_CAP_SHARE = 0.05
@@ -457,7 +465,7 @@ def repair(mesh: trimesh.Trimesh, max_faces: int = MAX_FACES, resolution: int | 
         # change the volume
         for used_resolution in sorted({wrap_resolution(mesh), WRAP_RESOLUTIONS[1]}):
             resolved, _ = resolve_crossings(crossed, used_resolution)
-            if abs(resolved.volume - expected) <= SCANLINE_TOLERANCE["volume"] * expected:
+            if abs(resolved.volume - expected) <= MAX_UNION_CHANGE * expected:
                 break
         else:
             raise CoralmeterError(
@@ -467,7 +475,7 @@ def repair(mesh: trimesh.Trimesh, max_faces: int = MAX_FACES, resolution: int | 
         solid = _to_manifold(resolved.vertices, resolved.faces)
         if solid is None:
             raise CoralmeterError("the union of the self-crossing surface is not a manifold (internal error): report the mesh")
-        result = _from_manifold(solid, max_faces, tolerance, largest_only=True)
+        result = _from_manifold(solid, CROSSING_FACE_FACTOR * max_faces, tolerance, largest_only=True)
         if colours is not None:
             result.visual.vertex_colors = nearest_vertex_colours(
                 crossed.vertices, np.asarray(crossed.visual.vertex_colors), result.vertices)
@@ -478,9 +486,10 @@ def repair(mesh: trimesh.Trimesh, max_faces: int = MAX_FACES, resolution: int | 
         volume, area = float(result.volume), float(result.area)
         inside_volume, inside_error = monte_carlo_volume(result)
     scan_volume, scan_area = scanline_estimates(result, directions=24, lines=160)
-    if union_estimate is not None and abs(volume - union_estimate) > SCANLINE_TOLERANCE["volume"] * union_estimate:
+    if union_estimate is not None and abs(volume - union_estimate) > MAX_UNION_CHANGE * union_estimate:
         raise CoralmeterError(f"after repair ({method}) the mesh's volume {volume:.4g} differs from the {union_estimate:.4g} "
-                              f"that lines cast through the self-crossing surface find inside it (reduced to {max_faces} "
+                              f"that lines cast through the self-crossing surface find inside it (reduced to "
+                              f"{CROSSING_FACE_FACTOR * max_faces} "
                               "faces, its thin walls thinned); repair it by hand (e.g. a boolean union in Blender or "
                               "MeshLab) and import again")
     if _crosses(volume, inside_volume, inside_error):
