@@ -84,7 +84,8 @@ class RepairReport:
     """What repair did to a mesh, in normalised units (bbox max side = 1)."""
 
     method: str
-    """kept (already a volume), union (of closed bodies, open ones capped first) or wrap."""
+    """kept (already a volume), union (of closed bodies, open ones capped first) or wrap; "+ crossings
+    resolved" when a kept or united surface that crossed itself was made its union."""
     bodies: int
     """Connected bodies of the input."""
     open_bodies: int
@@ -398,7 +399,8 @@ def repair(mesh: trimesh.Trimesh, max_faces: int = MAX_FACES, resolution: int | 
     Args:
         mesh: any triangle mesh (vertices merged, degenerate faces removed); its vertex colours,
             if any, are carried over (:func:`nearest_vertex_colours`), else the result has none.
-        max_faces: face budget of the result.
+        max_faces: face budget of the result (the union of a self-crossing surface keeps
+            :data:`CROSSING_FACE_FACTOR` times as many).
         resolution: wrap grid cells along the longest side (default: from the mesh's detail).
         allow_repair: when False, a mesh that is not one closed volume is refused (only the
             face budget is applied).
