@@ -309,8 +309,7 @@ def wrap(mesh: trimesh.Trimesh, resolution: int, seed: int = 0) -> tuple[trimesh
         CoralmeterError: when the surface encloses no volume at this resolution.
     """
     pitch = float(mesh.extents.max()) / resolution
-    count = int(min(_MAX_SAMPLES, mesh.area / (pitch / _SAMPLES_PER_CELL) ** 2))
-    samples, _ = trimesh.sample.sample_surface(mesh, max(count, 1000), seed=seed)
+    samples, _ = _surface_samples(mesh, pitch, seed)
     # half a cell off, so that faces on the bounding box (or any plane through a grid node)
     # fall inside one layer of cells instead of scattering over two
     lower = mesh.bounds[0] - (_PAD + 0.5) * pitch
@@ -327,17 +326,28 @@ def wrap(mesh: trimesh.Trimesh, resolution: int, seed: int = 0) -> tuple[trimesh
                               "or open shells, which a wrap would inflate to a voxel's thickness")
     share = float(interior.sum() / solid.sum())
     # halfway between the shell's voxel centres and the outside's
-    level = np.where(solid, 1.0, 0.0).astype(np.float32)
-    vertices, faces, _, _ = marching_cubes(ndimage.gaussian_filter(level, 0.5), 0.5, spacing=(pitch,) * 3)
+    level = ndimage.gaussian_filter(np.where(solid, 1.0, 0.0).astype(np.float32), 0.5)
+    return _meshed_onto(level, lower, pitch, samples), share
+
+
+def _surface_samples(mesh: trimesh.Trimesh, pitch: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Points on a mesh's surface, ``_SAMPLES_PER_CELL`` per cell side of ``pitch`` (capped), and their faces."""
+    count = int(min(_MAX_SAMPLES, mesh.area / (pitch / _SAMPLES_PER_CELL) ** 2))
+    return trimesh.sample.sample_surface(mesh, max(count, 1000), seed=seed)
+
+
+def _meshed_onto(level: np.ndarray, lower: np.ndarray, pitch: float, samples: np.ndarray) -> trimesh.Trimesh:
+    """The largest shell of ``level``'s 0.5 surface on the grid (lower, pitch), oriented outwards,
+    each vertex moved onto its nearest sample if one is within 1.5 cells."""
+    vertices, faces, _, _ = marching_cubes(level, 0.5, spacing=(pitch,) * 3)
     vertices, faces = largest_shell(vertices + lower, faces)
-    # onto the surface: each vertex to its nearest sample, if one is within 1.5 voxels
     distance, nearest = cKDTree(samples).query(vertices, distance_upper_bound=1.5 * pitch, workers=-1)
     close = np.isfinite(distance)
     vertices[close] = samples[nearest[close]]
-    wrapped = trimesh.Trimesh(vertices, faces, process=False)
-    if wrapped.volume < 0:
-        wrapped.invert()
-    return wrapped, share
+    surface = trimesh.Trimesh(vertices, faces, process=False)
+    if surface.volume < 0:
+        surface.invert()
+    return surface
 
 
 def _crosses(volume: float, inside_volume: float, inside_error: float) -> bool:
@@ -351,7 +361,7 @@ def resolve_crossings(mesh: trimesh.Trimesh, resolution: int, seed: int = 0) -> 
 
     A closed, consistently wound surface whose parts cross each other (a tube bent back
     through its own wall, two bodies welded at a few vertices) has a well-defined inside: the
-    points of positive winding number. That set is found on a grid of ``resolution`` cells
+    points of nonzero winding number. That set is found on a grid of ``resolution`` cells
     along the longest side (:func:`~coralmeter.generate.geometry.winding_occupancy`), meshed by
     marching cubes, and every vertex is moved onto the nearest sample of the original surface
     that faces the outside (a surface inside the union does not), so the result follows the
@@ -375,21 +385,11 @@ def resolve_crossings(mesh: trimesh.Trimesh, resolution: int, seed: int = 0) -> 
         raise CoralmeterError(f"the surface encloses no volume at {resolution} cells: its parts are thinner than a cell")
     grid_volume = float(inside.sum()) * pitch ** 3
     level = ndimage.gaussian_filter(inside.astype(np.float32), 0.35)
-    vertices, faces, _, _ = marching_cubes(level, 0.5, spacing=(pitch,) * 3)
-    vertices, faces = largest_shell(vertices + lower, faces)
-    count = int(min(_MAX_SAMPLES, mesh.area / (pitch / _SAMPLES_PER_CELL) ** 2))
-    samples, face = trimesh.sample.sample_surface(mesh, max(count, 1000), seed=seed)
+    samples, face = _surface_samples(mesh, pitch, seed)
     # a sample faces the outside when a cell beyond it along its normal is outside the union
     beyond = (samples + pitch * mesh.face_normals[face] - lower) / pitch
     outer = ndimage.map_coordinates(level, beyond.T, order=1, mode="constant", cval=0.0) < 0.5
-    samples = samples[outer]
-    distance, nearest = cKDTree(samples).query(vertices, distance_upper_bound=1.5 * pitch, workers=-1)
-    close = np.isfinite(distance)
-    vertices[close] = samples[nearest[close]]
-    union = trimesh.Trimesh(vertices, faces, process=False)
-    if union.volume < 0:
-        union.invert()
-    return union, grid_volume
+    return _meshed_onto(level, lower, pitch, samples[outer]), grid_volume
 
 
 def repair(mesh: trimesh.Trimesh, max_faces: int = MAX_FACES, resolution: int | None = None,
