@@ -19,7 +19,7 @@ plays in the paper:
 A closed surface that passes through itself (a tube bent back through its own wall; bodies
 welded at a few vertices; Infinigen's table and tube corals) is neither a volume nor a set of
 bodies a union can take apart: its divergence volume counts the overlaps twice. It becomes its
-union (:func:`resolve_crossings`): the points of positive winding number, counted along grid
+union (:func:`resolve_crossings`): the points of nonzero winding number, counted along grid
 lines, meshed by marching cubes and moved back onto the outward-facing parts of the surface;
 refused when its volume differs by more than 5 % from the volume that lines cast through the
 surface find inside it (walls thinner than a cell are lost or thickened on the grid); it keeps up
@@ -356,7 +356,7 @@ def _crosses(volume: float, inside_volume: float, inside_error: float) -> bool:
     return abs(inside_volume - volume) > 3.0 * inside_error + SCANLINE_TOLERANCE["volume"] * volume
 
 
-def resolve_crossings(mesh: trimesh.Trimesh, resolution: int, seed: int = 0) -> tuple[trimesh.Trimesh, float]:
+def resolve_crossings(mesh: trimesh.Trimesh, resolution: int, seed: int = 0) -> trimesh.Trimesh:
     """The union of a closed surface that passes through itself, as one manifold surface.
 
     A closed, consistently wound surface whose parts cross each other (a tube bent back
@@ -369,9 +369,8 @@ def resolve_crossings(mesh: trimesh.Trimesh, resolution: int, seed: int = 0) -> 
     nothing and are left out.
 
     Shape:
-        returns: the union (closed, outward) and its volume on the grid (cells inside × cell
-        volume). A wall thinner than a cell is lost or thickened to a cell: compare the
-        union's volume with :func:`~coralmeter.generate.geometry.union_volume` of ``mesh``.
+        returns: the union (closed, outward). A wall thinner than a cell is lost or thickened to
+        a cell: compare its volume with :func:`~coralmeter.generate.geometry.union_volume` of ``mesh``.
 
     Raises:
         CoralmeterError: when the grid sees no inside (every part thinner than a cell).
@@ -383,13 +382,12 @@ def resolve_crossings(mesh: trimesh.Trimesh, resolution: int, seed: int = 0) -> 
     inside = winding_occupancy(mesh, lower, pitch, shape)
     if not inside.any():
         raise CoralmeterError(f"the surface encloses no volume at {resolution} cells: its parts are thinner than a cell")
-    grid_volume = float(inside.sum()) * pitch ** 3
     level = ndimage.gaussian_filter(inside.astype(np.float32), 0.35)
     samples, face = _surface_samples(mesh, pitch, seed)
     # a sample faces the outside when a cell beyond it along its normal is outside the union
     beyond = (samples + pitch * mesh.face_normals[face] - lower) / pitch
     outer = ndimage.map_coordinates(level, beyond.T, order=1, mode="constant", cval=0.0) < 0.5
-    return _meshed_onto(level, lower, pitch, samples[outer]), grid_volume
+    return _meshed_onto(level, lower, pitch, samples[outer])
 
 
 def repair(mesh: trimesh.Trimesh, max_faces: int = MAX_FACES, resolution: int | None = None,
@@ -466,7 +464,7 @@ def repair(mesh: trimesh.Trimesh, max_faces: int = MAX_FACES, resolution: int | 
         # the mesh's detail sets the grid; a finer one when walls thinner than its cells would
         # change the volume
         for used_resolution in sorted({wrap_resolution(mesh), WRAP_RESOLUTIONS[1]}):
-            resolved, _ = resolve_crossings(crossed, used_resolution)
+            resolved = resolve_crossings(crossed, used_resolution)
             if abs(resolved.volume - expected) <= MAX_UNION_CHANGE * expected:
                 break
         else:
