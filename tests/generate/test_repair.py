@@ -205,7 +205,7 @@ def test_each_repaired_vertex_takes_the_colour_of_the_body_it_lies_on():
     on_red, on_blue = outside(points, [0, 0, 0], [1, 0.5, 0.5]), outside(points, [0.8, 0, 0.6], [0.5, 0.5, 1])
     # at least 0.2 from the other box's surface, farther than any point is from its own box's vertices
     red_only, blue_only = (np.abs(on_red) < 1e-6) & (on_blue > 0.2), (np.abs(on_blue) < 1e-6) & (on_red > 0.2)
-    assert red_only.sum() > 50 and blue_only.sum() > 50
+    assert red_only.sum() >= 4 and blue_only.sum() >= 4  # at least the far corners (manifold3d 4 merges coplanar faces)
     assert (colours[red_only] == RED).all() and (colours[blue_only] == BLUE).all()
     assert {tuple(c) for c in colours} == {RED, BLUE}
 
@@ -252,3 +252,31 @@ def test_a_generated_coral_may_leave_out_more_broken_bodies_than_a_users_mesh():
     # a user's mesh: 5.6 % of its surface is not left out; the whole is wrapped instead
     _, wrapped = repair(mesh)
     assert wrapped.method == "wrap"
+
+
+def _bumpy_thin_tube(wall: float) -> trimesh.Trimesh:
+    """A tube whose wall is ``wall`` thick (of its 1.0 height), rippled so that reduction must deviate."""
+    import manifold3d
+
+    tube = manifold3d.Manifold.cylinder(1.0, 0.3, 0.3, 128) - manifold3d.Manifold.cylinder(
+        1.2, 0.3 - wall, 0.3 - wall, 128).translate((0, 0, 0.05))
+
+    def ripple(p):
+        angle = np.arctan2(p[1], p[0])
+        factor = 1 + 0.01 * np.sin(37 * angle + 11 * p[2]) * np.cos(23 * p[2] - 5 * angle)
+        return p[0] * factor, p[1] * factor, p[2]
+
+    out = tube.refine(12).warp(ripple).to_mesh()
+    return trimesh.Trimesh(np.asarray(out.vert_properties)[:, :3], np.asarray(out.tri_verts), process=False)
+
+
+def test_a_thin_wall_keeps_more_faces_rather_than_lose_volume_to_the_reduction():
+    tube = _bumpy_thin_tube(0.008)
+    solid = repair_module._to_manifold(tube.vertices, tube.faces)
+    strict = repair_module._from_manifold(solid, 3_000, 2e-4, ceiling=3_000)  # the budget at any cost
+    assert strict.volume < (1 - repair_module.MAX_REDUCTION_CHANGE) * tube.volume
+    kept = repair_module._from_manifold(solid, 3_000, 2e-4)
+    assert 3_000 < len(kept.faces) <= repair_module.CROSSING_FACE_FACTOR * 3_000
+    assert kept.volume == pytest.approx(tube.volume, rel=repair_module.MAX_REDUCTION_CHANGE)
+    mesh, report = repair(tube, max_faces=3_000)
+    assert report.method == "kept" and mesh.is_volume and 3_000 < report.faces_out <= 4 * 3_000

@@ -29,8 +29,9 @@ A wrap is refused when it cannot be right: when most of the wrapped volume lies 
 voxel of the surface (thin sheets or open shells, which a wrap inflates to a voxel's
 thickness). Any result is refused when it disagrees with independent estimates of its own
 volume and area (lines cast through it; the share of random points inside it, which
-overlapping parts do not fool). Every result is reduced to a face budget (manifold3d's simplification) and
-the ground truth is that of the reduced mesh, the one that is rendered. A mesh with vertex colours
+overlapping parts do not fool). Every result is reduced to a face budget (manifold3d's simplification),
+keeping more faces, up to four times the budget, where a coarser pass would change the volume by
+more than 1 % (thin walls), and the ground truth is that of the reduced mesh, the one that is rendered. A mesh with vertex colours
 passes them on: each vertex of the result takes the colour of the input's nearest vertex.
 """
 
@@ -66,6 +67,10 @@ thick on the grid, lose a little to marching cubes)."""
 CROSSING_FACE_FACTOR = 4
 """A self-crossing surface made a union keeps this many times the face budget: marching cubes
 on a fine grid gives millions of faces, and its thin walls thin when reduced much further."""
+MAX_REDUCTION_CHANGE = 0.01
+"""Largest relative change of volume that reducing a mesh to its face budget may cause; a thin
+wall that a coarser pass would thin keeps more faces instead (up to :data:`CROSSING_FACE_FACTOR`
+times the budget)."""
 BODY_WRAP_RESOLUTION = 48
 """Grid cells along a broken body's longest side when it is wrapped on its own."""
 MAX_CAP_SHARE = 0.05
@@ -184,14 +189,26 @@ def _to_manifold(vertices: np.ndarray, faces: np.ndarray) -> manifold3d.Manifold
 
 
 def _from_manifold(solid: manifold3d.Manifold, max_faces: int, tolerance: float,
-                   largest_only: bool = False) -> trimesh.Trimesh:
-    """A manifold reduced to ``max_faces`` (its largest shell only, if asked), touching vertices moved apart."""
+                   largest_only: bool = False, ceiling: int | None = None) -> trimesh.Trimesh:
+    """A manifold reduced to ``max_faces`` (its largest shell only, if asked), touching vertices moved apart.
+
+    A reduction pass that would change the volume by more than :data:`MAX_REDUCTION_CHANGE` (thin
+    walls thinned) is not taken when the pass before it has at most ``ceiling`` faces (default:
+    :data:`CROSSING_FACE_FACTOR` × ``max_faces``): the result then keeps more faces than asked.
+    """
+    ceiling = CROSSING_FACE_FACTOR * max_faces if ceiling is None else ceiling
+    volume = abs(solid.volume())
     simplified = solid
     while simplified.num_tri() > max_faces:
         # each pass starts from the last one (a pass over millions of faces is the cost), so the
         # deviation stays below the sum of the tolerances: twice the last
-        simplified = simplified.simplify(tolerance)
+        reduced = simplified.simplify(tolerance)
         tolerance *= 2.0
+        if abs(abs(reduced.volume()) - volume) > MAX_REDUCTION_CHANGE * volume and simplified.num_tri() <= ceiling:
+            log.info("reduction stopped at %d faces (budget %d): the next pass changes the volume by %+.1f %%",
+                     simplified.num_tri(), max_faces, 100 * (abs(reduced.volume()) / volume - 1))
+            break
+        simplified = reduced
     out = simplified.to_mesh64()
     vertices, faces = np.asarray(out.vert_properties)[:, :3], np.asarray(out.tri_verts, dtype=np.int64)
     if largest_only:
@@ -475,7 +492,8 @@ def repair(mesh: trimesh.Trimesh, max_faces: int = MAX_FACES, resolution: int | 
         solid = _to_manifold(resolved.vertices, resolved.faces)
         if solid is None:
             raise CoralmeterError("the union of the self-crossing surface is not a manifold (internal error): report the mesh")
-        result = _from_manifold(solid, CROSSING_FACE_FACTOR * max_faces, tolerance, largest_only=True)
+        result = _from_manifold(solid, CROSSING_FACE_FACTOR * max_faces, tolerance, largest_only=True,
+                                ceiling=CROSSING_FACE_FACTOR * max_faces)
         if colours is not None:
             result.visual.vertex_colors = nearest_vertex_colours(
                 crossed.vertices, np.asarray(crossed.visual.vertex_colors), result.vertices)
