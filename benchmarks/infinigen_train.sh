@@ -42,27 +42,6 @@ corals() {  # corals NAME DATASET_SEED COUNT FACTORY...
         --morphologies "$@" --workers "$workers" "${limit[@]}"
 }
 
-scene() {  # scene SOURCE NAME SPLITS PART [render options...]
-    local source=$1 name=$2 splits=$3 part=$4
-    shift 4
-    # shellcheck disable=SC2086
-    "$python" "$here/subset_dataset.py" "$data/$source" "$data/$name" --splits $splits --per-form 100000 \
-        --part "$part"
-    "${coralmeter[@]}" render --dataset "$data/$name" "${as_trained[@]}" "$@" --workers "$workers"
-    "${coralmeter[@]}" extract --dataset "$data/$name" --extractor depth --noise --workers "$workers"
-}
-
-captures() {  # captures SOURCE PREFIX: the ring of 30 of all its corals, then six more of train and val
-    local source=$1 prefix=$2
-    scene "$source" "${prefix}_r30" "train val test" 0/1
-    scene "$source" "${prefix}_v0" "train val" 0/4 --views 8
-    scene "$source" "${prefix}_v1" "train val" 1/4 --views 16
-    scene "$source" "${prefix}_v2" "train val" 2/4 --layout section80
-    scene "$source" "${prefix}_v3" "train val" 3/4 --layout sphere
-    scene "$source" "${prefix}_w0" "train val" 0/1 --fov-range-deg 15 60
-    scene "$source" "${prefix}_w1" "train val" 0/1 --margin 1.6
-}
-
 corals inf_train 1 "${COUNT:-120}" elkhorn brain cauliflower fan honeycomb leather star
 corals inf_train_b 2 "${COUNT_B:-24}" bush twig
 captures inf_train inf

@@ -23,26 +23,17 @@
 # by links into DATA_DIR/mix (validation: the four val sets), and the cpu preset's descriptors
 # are cached in 2 processes. With PRUNE_DEPTH=1 each part's depth maps are deleted once its
 # clouds are extracted (a 30-view scene's are 24 MB; training reads only the clouds, masks and
-# cameras): the parts then serve training only.
+# cameras): the parts then serve training only. PARTS (default "0 1 2 3 4 5 6 7") builds and
+# merges only the parts it names (a smaller mix, e.g. the replay of a fine-tune).
 source "$(dirname "$0")/common.sh" "$@"
 
-part() {  # part K NAME [render options...]
+parts=" ${PARTS:-0 1 2 3 4 5 6 7} "
+part() {  # part K NAME [render options...]: only the parts PARTS names
     local k=$1 name=$2
     shift 2
-    "$python" "$here/subset_dataset.py" "$data/train1250" "$data/$name" --splits train --per-form 100000 --part "$k/8"
-    "${coralmeter[@]}" render --dataset "$data/$name" "${as_trained[@]}" "$@" --workers "$workers"
-    "${coralmeter[@]}" extract --dataset "$data/$name" --extractor depth --noise --workers "$workers"
+    [[ $parts == *" $k "* ]] || return 0
+    scene train1250 "$name" train "$k/8" "$@"
     prune "$data/$name"
-}
-
-prune() {  # prune DATASET: delete the depth maps of corals whose depth cloud exists
-    [ "${PRUNE_DEPTH:-0}" = 1 ] || return 0
-    local coral
-    for coral in "$1"/corals/*/; do
-        if [ -f "$coral/points/depth.npz" ] && [ -d "$coral/scene/depth" ]; then
-            rm -rf "$coral/scene/depth"
-        fi
-    done
 }
 
 part 0 mix0_ring30
@@ -54,7 +45,9 @@ part 5 mix5_ring16 --views 16
 part 2 mix2_fov --fov-range-deg 15 60
 part 3 mix3_far --margin 1.6
 
-sources=("$data"/mix[0-7]_*)
+shopt -s nullglob
+sources=()
+for k in $parts; do sources+=("$data/mix${k}_"*); done
 if [ "${NEWFORMS:-0}" = 1 ]; then
     "${coralmeter[@]}" generate --out "$data/newforms" --count "${NEWFORMS_COUNT:-250}" --seed 7000 \
         --morphologies tubular meandroid laminar palmate encrusting --workers "$workers"
