@@ -29,7 +29,9 @@ def _one(job: tuple[str, int, str, bool]) -> dict:
     try:
         coral = InfinigenGenerator().generate_factory_seed(form, seed)
         path = Path(out) / f"{form}_{seed}.ply"
-        coral.mesh.export(path)
+        partial = path.with_suffix(".partial.ply")  # a reader of --out never sees half a mesh
+        coral.mesh.export(partial)
+        partial.replace(path)
         row.update(coral.params["repair"], outcome="ok")
         row["seconds"] = time.perf_counter() - started
         if predict:
