@@ -29,8 +29,8 @@ def _one(job: tuple[str, int, str, bool]) -> dict:
     try:
         coral = InfinigenGenerator().generate_factory_seed(form, seed)
         path = Path(out) / f"{form}_{seed}.ply"
-        partial = path.with_suffix(".partial.ply")  # a reader of --out never sees half a mesh
-        coral.mesh.export(partial)
+        partial = path.with_name(path.name + ".partial")  # a reader of --out never sees half a mesh
+        coral.mesh.export(partial, file_type="ply")
         partial.replace(path)
         row.update(coral.params["repair"], outcome="ok")
         row["seconds"] = time.perf_counter() - started
