@@ -526,7 +526,8 @@ def similarity_between(source: list[Camera], target: list[Camera]) -> tuple[floa
 
     Returns:
         s, R (3, 3), t (3,), and -1.0 when the best fit needed a reflection (R is then the best
-        proper rotation), else 1.0.
+        proper rotation), else 1.0 (also when the centres lie on one plane, which a reflection
+        across it leaves as they are).
     """
     source_centres = np.array([camera.position for camera in source])
     target_centres = np.array([camera.position for camera in target])
@@ -535,6 +536,10 @@ def similarity_between(source: list[Camera], target: list[Camera]) -> tuple[floa
     u, singular, vt = np.linalg.svd(covariance)
     sign = float(np.sign(np.linalg.det(u @ vt)) or 1.0)
     correction = np.diag([1.0, 1.0, sign])
+    if singular[2] <= 1e-9 * singular[0]:
+        # centres on one plane (a ring): a reflection across it fits them as well as the rotation,
+        # and the sign of the last singular vectors is LAPACK's choice, so no reflection is needed
+        sign = 1.0
     rotation = u @ correction @ vt
     variance = ((source_centres - mu_s) ** 2).sum() / len(source)
     scale = float(np.trace(np.diag(singular) @ correction) / variance) if variance > 0 else 1.0
