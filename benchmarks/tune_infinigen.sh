@@ -12,7 +12,8 @@
 #                        dataset seed SEED (default 3), so factory seeds >= 10 000; MAX_MINUTES
 #                        (default 30) stops starting new ones
 #   DATA_DIR/infn_*      their captures (benchmarks/common.sh: captures), the test split held out
-#   DATA_DIR/mix_new     DATA_DIR/mix plus those, descriptors cached
+#   DATA_DIR/mix_new     DATA_DIR/mix plus those, descriptors cached; mix_new/train_ids.txt lists its
+#                        train corals, the Infinigen ones OVERSAMPLE times (default 3): drawn as often
 #   DATA_DIR/run_new     INIT (default: the shipped default.pt) fine-tuned on mix_new, TUNE_MINUTES
 #                        (default 25) at most
 #   DATA_DIR/new_calibrated.pt  σ calibrated on the sets default.pt's was (inf_cal: Infinigen,
@@ -26,9 +27,19 @@ init=${INIT:-$here/../src/coralmeter/weights/default.pt}
 captures inf_new infn
 "$python" "$here/merge_datasets.py" "$data/mix_new" "$data/mix" "$data"/infn_r30 "$data"/infn_v[0-3] "$data"/infn_w[01]
 "$python" "$here/fill_descriptors.py" "$data/mix_new" --preset cpu --workers "$workers"
+"$python" - "$data/mix_new" "${OVERSAMPLE:-3}" <<'PY'
+import sys
+from coralmeter.io.dataset import Dataset
+
+dataset, times = Dataset(sys.argv[1]), int(sys.argv[2])
+ids = [r.id for r in dataset.records("train") for _ in range(times if r.id.startswith("infn_") else 1)]
+(dataset.root / "train_ids.txt").write_text("\n".join(ids) + "\n")
+print(f"{len(ids)} training draws an epoch, {sum(i.startswith('infn_') for i in ids)} of them Infinigen")
+PY
 if [ ! -f "$data/run_new/weights.pt" ]; then
     "${coralmeter[@]}" train --dataset "$data/mix_new" --preset cpu --init-weights "$init" \
-        --lr 0.0005 --t-max 12 --max-epochs 12 --patience 6 --max-time-minutes "${TUNE_MINUTES:-25}" \
+        --train-ids "$data/mix_new/train_ids.txt" --lr 0.0005 --t-max 12 --max-epochs 12 --patience 6 \
+        --max-time-minutes "${TUNE_MINUTES:-25}" \
         --out "$data/run_new"
 fi
 if [ ! -f "$data/new_calibrated.pt" ]; then
