@@ -9,6 +9,7 @@ import trimesh
 
 from coralmeter.errors import CoralmeterError
 from coralmeter.generate import GenerateConfig, generate_dataset
+import coralmeter.generate as generate_module
 from coralmeter.generate.dataset import coral_id, coral_seed, coral_split
 from coralmeter.io.dataset import CoralRecord, Dataset
 
@@ -152,13 +153,15 @@ def test_resuming_with_another_seed_is_a_user_error(tmp_path):
         generate_dataset(tmp_path / "ds", GenerateConfig(count=1, seed=1, **FAST), progress=False)
 
 
-def test_a_time_limit_lists_the_corals_made_and_a_rerun_goes_on(tmp_path, caplog):
+def test_a_time_limit_lists_the_corals_made_and_a_rerun_goes_on(tmp_path, caplog, monkeypatch):
     reference = tmp_path / "reference"
     generate_dataset(reference, GenerateConfig(count=5, seed=8, **FAST), progress=False)
     out = tmp_path / "limited"
     generate_dataset(out, GenerateConfig(count=2, seed=8, **FAST), progress=False)
-    # 0 minutes: nothing new is started, the corals already made are listed
-    records = generate_dataset(out, GenerateConfig(count=5, seed=8, max_minutes=0, **FAST), progress=False)
+    # 0 minutes: nothing new is started (not even a worker), the corals already made are listed
+    with monkeypatch.context() as patched:
+        patched.setattr(generate_module, "run_tasks", lambda *args, **kwargs: pytest.fail("a worker was started"))
+        records = generate_dataset(out, GenerateConfig(count=5, seed=8, max_minutes=0, **FAST), progress=False)
     assert [r.id for r in records] == ["coral_000000", "coral_000001"]
     assert [r.id for r in Dataset(out).records()] == ["coral_000000", "coral_000001"]
     assert not (out / "refused.json").exists() and not Dataset(out).mesh_path("coral_000002").exists()

@@ -113,9 +113,12 @@ def generate_dataset(out: Path, config: GenerateConfig, progress: bool = True) -
     todo = [task for task in tasks
             if not (task.mesh_path.is_file() and task.coral_id in old_rows)
             and (config.retry_refused or task.coral_id not in refused)]
-    made = run_tasks(_make, todo, workers=config.workers, launcher=config.launcher, description="generate",
-                     log_dir=out / "submitit_logs", progress=progress,
-                     fresh_workers=getattr(generator, "fresh_workers", False))
+    if deadline is not None and time.time() >= deadline:  # --max-minutes 0: list the corals made, start no worker
+        made = [{"id": task.coral_id, "skipped": True} for task in todo]
+    else:
+        made = run_tasks(_make, todo, workers=config.workers, launcher=config.launcher, description="generate",
+                         log_dir=out / "submitit_logs", progress=progress,
+                         fresh_workers=getattr(generator, "fresh_workers", False))
     refused.update({item["id"]: item for item in made if isinstance(item, dict) and "reason" in item})
     for record in made:
         if isinstance(record, CoralRecord):
