@@ -16,8 +16,8 @@
 #                        train corals, the Infinigen ones OVERSAMPLE times (default 3): drawn as often
 #   DATA_DIR/run_new     INIT (default: the shipped default.pt) fine-tuned on mix_new, TUNE_MINUTES
 #                        (default 25) at most
-#   DATA_DIR/new_calibrated.pt  σ calibrated on the sets default.pt's was (inf_cal: Infinigen,
-#                        factory seeds >= 10 000, of every factory when it is made here)
+#   DATA_DIR/new_calibrated.pt  σ calibrated on the sets default.pt's was, with inf_cal (Infinigen,
+#                        factory seeds >= 10 000) where benchmarks/trust_sets.sh has made it
 source "$(dirname "$0")/common.sh" "$@"
 read -ra factories <<< "${FACTORIES:-table tube}"
 init=${INIT:-$here/../src/coralmeter/weights/default.pt}
@@ -42,8 +42,9 @@ if [ ! -f "$data/run_new/weights.pt" ]; then
         --max-time-minutes "${TUNE_MINUTES:-25}" \
         --out "$data/run_new"
 fi
+fit=("$data/val_ring" "$data/val_ring8" "$data/val_ring4" "$data/val_section80" "$data/val_sphere" "$data/val_carve@carve")
+if [ -f "$data/inf_cal/corals.csv" ]; then fit+=("$data/inf_cal"); fi
 if [ ! -f "$data/new_calibrated.pt" ]; then
     "${coralmeter[@]}" calibrate --checkpoint "$data/run_new/weights.pt" --reference "$data/mix_new" \
-        --reference-split train --fit "$data/val_ring" "$data/val_ring8" "$data/val_ring4" "$data/val_section80" \
-        "$data/val_sphere" "$data/inf_cal" "$data/val_carve@carve" --out "$data/new_calibrated.pt"
+        --reference-split train --fit "${fit[@]}" --out "$data/new_calibrated.pt"
 fi
