@@ -15,7 +15,7 @@
 #   DATA_DIR/mix_new     DATA_DIR/mix plus those, descriptors cached; mix_new/train_ids.txt lists its
 #                        train corals, the Infinigen ones OVERSAMPLE times (default 3): drawn as often
 #   DATA_DIR/run_new     INIT (default: the shipped default.pt) fine-tuned on mix_new, TUNE_MINUTES
-#                        (default 25) at most
+#                        (default 25) at most, EPOCHS (default 12) epochs of a cosine schedule
 #   DATA_DIR/new_calibrated.pt  σ calibrated on the sets default.pt's was, with inf_cal (Infinigen,
 #                        factory seeds >= 10 000) where benchmarks/trust_sets.sh has made it
 source "$(dirname "$0")/common.sh" "$@"
@@ -38,7 +38,7 @@ print(f"{len(ids)} training draws an epoch, {sum(i.startswith('infn_') for i in 
 PY
 if [ ! -f "$data/run_new/weights.pt" ]; then
     "${coralmeter[@]}" train --dataset "$data/mix_new" --preset cpu --init-weights "$init" \
-        --train-ids "$data/mix_new/train_ids.txt" --lr 0.0005 --t-max 12 --max-epochs 12 --patience 6 \
+        --train-ids "$data/mix_new/train_ids.txt" --lr 0.0005 --t-max "${EPOCHS:-12}" --max-epochs "${EPOCHS:-12}" --patience 6 \
         --max-time-minutes "${TUNE_MINUTES:-25}" \
         --out "$data/run_new"
 fi
