@@ -13,7 +13,7 @@
 #                        (default 30) stops starting new ones
 #   DATA_DIR/infn_*      their captures (benchmarks/common.sh: captures), the test split held out
 #   DATA_DIR/mix_new     DATA_DIR/mix plus those, descriptors cached; mix_new/train_ids.txt lists its
-#                        train corals, the Infinigen ones OVERSAMPLE times (default 3): drawn as often
+#                        train corals, the Infinigen ones OVERSAMPLE times (default 3): drawn that often an epoch
 #   DATA_DIR/run_new     INIT (default: the shipped default.pt) fine-tuned on mix_new, TUNE_MINUTES
 #                        (default 25) at most, EPOCHS (default 12) epochs of a cosine schedule
 #   DATA_DIR/new_calibrated.pt  σ calibrated on the sets default.pt's was, with inf_cal (Infinigen,
