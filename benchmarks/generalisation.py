@@ -12,7 +12,8 @@ the models' recipes say (``benchmarks/trust_sets.sh`` builds the shipped model's
                /work/data/test_sphere /work/data/inf_eval /work/data/scans
 
 Predictions are kept as ``OUT/<column>/<set>/predictions.csv`` and reused by a rerun (delete
-one to redo it); ``--by-form`` adds one row per growth form of each set.
+one to redo it); ``--by-form`` adds one row per growth form of each set (for an imported mesh,
+its file name's first word: ``table_100.ply`` is a table).
 """
 
 from __future__ import annotations
@@ -35,6 +36,13 @@ def _parse(item: str) -> tuple[str, Path, str]:
     name, _, rest = item.rpartition("=") if "=" in item else ("", "", item)
     root, _, split = rest.partition(":")
     return name or Path(root).name, Path(root), split or "all"
+
+
+def _form(row: dict) -> str:
+    """The growth form of a row; an imported mesh's is its file name's first word (``import_table_100_…``: table)."""
+    if row["morphology"] == "imported" and row["id"].count("_") >= 2:
+        return row["id"].split("_")[1]
+    return row["morphology"]
 
 
 def _rows(path: Path) -> list[dict]:
@@ -102,12 +110,12 @@ def main() -> None:
     for name, by_column in results.items():
         groups = {name: None}
         if args.by_form:
-            forms = sorted({r["morphology"] for r in next(iter(by_column.values()))})
+            forms = sorted({_form(r) for r in next(iter(by_column.values()))})
             groups.update({f"{name} · {form}": form for form in forms})
         for row_name, form in groups.items():
             cells, n = [], 0
             for label, _ in columns:
-                rows = [r for r in by_column[label] if form is None or r["morphology"] == form]
+                rows = [r for r in by_column[label] if form is None or _form(r) == form]
                 n = len(rows)
                 for target in TARGETS:
                     mape, median, covered = _summary(rows, target)
