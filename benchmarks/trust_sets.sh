@@ -20,9 +20,11 @@
 #                        inf_eval (Infinigen, factory seed 100), scans (the real scans:
 #                        import-mesh --cap-base of SCANS, default ../shared/data/real_scans)
 #
-# Every step resumes: run it again after an interruption.
+# PER_FORM (default 10) sets the corals a form of the capture sets. Every step resumes: run it
+# again after an interruption.
 default_workers=1
 source "$(dirname "$0")/common.sh" "$@"
+per_form=${PER_FORM:-10}
 
 build() {  # build NAME SOURCE SPLIT PER_FORM [render options...]
     local name=$1 source=$2 split=$3 per_form=$4
@@ -34,27 +36,24 @@ build() {  # build NAME SOURCE SPLIT PER_FORM [render options...]
 
 build val_ring train1250 val 1000
 build ref_train train1250 train 15
-build val_ring8 train1250 val 10 --views 8
-build val_ring4 train1250 val 10 --views 4
-build val_section80 train1250 val 10 --layout section80
-build val_sphere train1250 val 10 --layout sphere
-"$python" "$here/subset_dataset.py" "$data/train1250" "$data/val_carve" --splits val --per-form 10
+build val_ring8 train1250 val "$per_form" --views 8
+build val_ring4 train1250 val "$per_form" --views 4
+build val_section80 train1250 val "$per_form" --layout section80
+build val_sphere train1250 val "$per_form" --layout sphere
+"$python" "$here/subset_dataset.py" "$data/train1250" "$data/val_carve" --splits val --per-form "$per_form"
 "${coralmeter[@]}" render --dataset "$data/val_carve" "${as_trained[@]}" --workers "$workers"
 "${coralmeter[@]}" extract --dataset "$data/val_carve" --extractor carve --workers "$workers"
-build test_ring8 test1250 test 10 --views 8
-build test_ring4 test1250 test 10 --views 4
-build test_section80 test1250 test 10 --layout section80
-build test_sphere test1250 test 10 --layout sphere
+build test_ring8 test1250 test "$per_form" --views 8
+build test_ring4 test1250 test "$per_form" --views 4
+build test_section80 test1250 test "$per_form" --layout section80
+build test_sphere test1250 test "$per_form" --layout sphere
 
 if [ -d "$data/infinigen_eval" ]; then
     shopt -s nullglob
-    new=()  # the meshes not imported yet (ids are import_<name>_<hash>)
-    for mesh in "$data"/infinigen_eval/*.ply; do
-        grep -q "^import_$(basename "$mesh" .ply)_" "$data/inf_eval/corals.csv" 2>/dev/null || new+=("$mesh")
+    for mesh in "$data"/infinigen_eval/*.ply; do  # one at a time: a refused mesh does not stop the rest
+        grep -q "^import_$(basename "$mesh" .ply)_" "$data/inf_eval/corals.csv" 2>/dev/null && continue
+        "${coralmeter[@]}" import-mesh "$mesh" --dataset "$data/inf_eval" || echo "not imported: $mesh" >&2
     done
-    if [ ${#new[@]} -gt 0 ]; then
-        "${coralmeter[@]}" import-mesh "${new[@]}" --dataset "$data/inf_eval"
-    fi
     if [ -d "$data/inf_eval" ]; then
         "${coralmeter[@]}" render --dataset "$data/inf_eval" "${as_trained[@]}" --workers "$workers"
         "${coralmeter[@]}" extract --dataset "$data/inf_eval" --extractor depth --noise --workers "$workers"
