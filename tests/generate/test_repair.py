@@ -1,5 +1,6 @@
 """Repair of imported meshes: union of overlapping bodies, capping of open ones, a watertight wrap, and refusals."""
 
+import manifold3d
 import numpy as np
 import pytest
 import trimesh
@@ -256,8 +257,6 @@ def test_a_generated_coral_may_leave_out_more_broken_bodies_than_a_users_mesh():
 
 def _bumpy_thin_tube(wall: float) -> trimesh.Trimesh:
     """A tube whose wall is ``wall`` thick (of its 1.0 height), rippled so that reduction must deviate."""
-    import manifold3d
-
     tube = manifold3d.Manifold.cylinder(1.0, 0.3, 0.3, 128) - manifold3d.Manifold.cylinder(
         1.2, 0.3 - wall, 0.3 - wall, 128).translate((0, 0, 0.05))
 

@@ -204,9 +204,10 @@ def _from_manifold(solid: manifold3d.Manifold, max_faces: int, tolerance: float,
         # deviation stays below the sum of the tolerances: twice the last
         reduced = simplified.simplify(tolerance)
         tolerance *= 2.0
-        if abs(abs(reduced.volume()) - volume) > MAX_REDUCTION_CHANGE * volume and simplified.num_tri() <= ceiling:
+        change = abs(reduced.volume()) - volume
+        if abs(change) > MAX_REDUCTION_CHANGE * volume and simplified.num_tri() <= ceiling:
             log.info("reduction stopped at %d faces (budget %d): the next pass changes the volume by %+.1f %%",
-                     simplified.num_tri(), max_faces, 100 * (abs(reduced.volume()) / volume - 1))
+                     simplified.num_tri(), max_faces, 100 * change / volume)
             break
         simplified = reduced
     out = simplified.to_mesh64()
