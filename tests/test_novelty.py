@@ -13,7 +13,7 @@ from coralmeter.inference import LoadedModel, export_weights, load_model, predic
 from coralmeter.models.descriptors import model_descriptors
 from coralmeter.models.regressor import build_regressor
 from coralmeter.models.settings import ModelSettings
-from coralmeter.novelty import CalibrationRow, Novelty, coverage, fit_widening, one_sidedness
+from coralmeter.novelty import FEATURES, CalibrationRow, EmbeddingReference, Novelty, coverage, fit_widening, one_sidedness
 from coralmeter.recipe import InputRecipe
 from coralmeter.trust import novelty_warnings
 
@@ -188,3 +188,46 @@ def test_predict_warns_when_the_input_lies_beyond_the_calibration_corals():
     assert capped.novelty["beyond_calibration"] == ["descriptors"]
     codes = [w["code"] for w in novelty_warnings(capped)]
     assert "beyond_calibration" in codes and "beyond_calibration" not in [w["code"] for w in novelty_warnings(far)]
+
+
+def test_the_embedding_distance_is_one_for_a_training_like_embedding_and_large_for_an_unlike_one():
+    rng = np.random.default_rng(3)
+    # training embeddings on a low-dimensional subspace of 40 channels, with a little noise
+    basis = rng.normal(size=(4, 40))
+    train = rng.normal(size=(300, 4)) @ basis + 0.01 * rng.normal(size=(300, 40))
+    reference = EmbeddingReference.from_embeddings(train)
+    like = reference.distance(rng.normal(size=4) @ basis)
+    off = reference.distance(rng.normal(size=4) @ basis + 0.5 * rng.normal(size=40))  # off the subspace
+    assert 0.3 < like < 2.0 and off > 5 * like
+    restored = EmbeddingReference.from_dict(reference.to_dict())
+    assert restored.distance(train[0]) == pytest.approx(reference.distance(train[0]))
+    with pytest.raises(CoralmeterError, match="another network"):
+        reference.distance(np.zeros(39))
+    with pytest.raises(CoralmeterError, match="more than"):
+        EmbeddingReference.from_embeddings(train[:5])
+
+
+def test_a_widening_of_the_previous_version_still_widens_without_the_embedding(tmp_path):
+    model = _widened(_model())
+    export_weights(model, tmp_path / "widened.pt")
+    data = torch.load(tmp_path / "widened.pt", weights_only=False)
+    previous = dict(data["novelty"], version=3, features=list(FEATURES[:4]))
+    del previous["embedding"]
+    torch.save({**data, "novelty": previous}, tmp_path / "previous.pt")
+    loaded = load_model(tmp_path / "previous.pt")
+    assert loaded.novelty is not None and loaded.novelty.embedding is None
+    unlike = _cloud(seed=99, stretch=0.05)
+    assert predict_cloud(loaded, unlike) == predict_cloud(model, unlike)
+    assert predict_cloud(loaded, unlike).novelty["embedding_distance"] is None
+
+
+def test_sigma_widens_with_the_network_embedding_of_an_unlike_cloud():
+    model = _widened(_model())
+    references = [predict_cloud(model, _cloud(seed), calibrated=False).embedding for seed in range(12)]
+    model.novelty.embedding = EmbeddingReference.from_embeddings(np.stack(references))
+    model.novelty.weights = {"volume": [0, 0, 0, 0, 0.5], "surface_area": [0, 0, 0, 0, 0.5]}
+    like, unlike = predict_cloud(model, _cloud(seed=99)), predict_cloud(model, _cloud(seed=99, stretch=0.05))
+    assert like.embedding.shape == (2 * (16 + 64),)  # both heads' inputs: backbone embedding + descriptor MLP
+    assert unlike.novelty["embedding_distance"] > 2 * like.novelty["embedding_distance"]
+    assert unlike.novelty["widening"]["volume"] > like.novelty["widening"]["volume"]
+    assert unlike.volume == predict_cloud(_model(), _cloud(seed=99, stretch=0.05)).volume  # μ untouched

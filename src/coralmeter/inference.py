@@ -198,13 +198,15 @@ class Prediction:
     """How many of the cloud's descriptors lie beyond the training range (where the model clamps them)."""
     n_descriptors: int = 0
     novelty: dict[str, Any] | None = None
-    """With a σ widening: ``{"descriptor_distance", "views", "one_sided", "extractor_forced", "widening": {target: factor},
+    """With a σ widening: ``{"descriptor_distance", "embedding_distance", "views", "one_sided", "extractor_forced", "widening": {target: factor},
     "beyond_calibration": [feature, ...]}``
     (the distance in units of a typical training coral's; the scene's views and one-sidedness,
     None without a scene, when they count as the training scenes'; the factor by which σ was
     widened)."""
     network_std: dict[str, float] | None = None
     """Per target, the network's σ (its variance plus the passes' spread) before any calibration."""
+    embedding: np.ndarray | None = field(default=None, repr=False, compare=False)
+    """What the network made of the cloud: its heads' inputs, averaged over the passes, end to end."""
 
 
 def standardised_descriptors(model: LoadedModel, descriptors: np.ndarray) -> np.ndarray:
@@ -256,7 +258,8 @@ def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: 
     if descriptors is not None:
         outside = model.network.descriptors_out_of_range(torch.from_numpy(descriptors))
         descriptors = torch.from_numpy(np.repeat(descriptors[None], passes, axis=0))
-    outputs = model.network(torch.from_numpy(batch), descriptors)
+    outputs, head_inputs = model.network(torch.from_numpy(batch), descriptors, with_features=True)
+    embedding = np.concatenate([head_inputs[t].double().mean(dim=0).numpy() for t in TARGETS])
     values: dict[str, float] = {}
     network_std: dict[str, float] = {}
     for target in TARGETS:
@@ -270,7 +273,7 @@ def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: 
         forced = cloud.meta.get("extractor") != recipe.extractor
         standard = None if descriptors is None else standardised_descriptors(model, descriptors[0].numpy())
         features = model.novelty.features(standard, model.novelty.trained_views if views is None else views, one_sided,
-                                          forced=forced)
+                                          forced=forced, embedding=embedding)
         widening = {}
         for target in TARGETS:
             relative = model.novelty.relative_std(target, network_std[target] / values[target], features)
@@ -278,8 +281,9 @@ def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: 
             widening[target] = std / max(values[f"{target}_std"], 1e-300)
             values[f"{target}_std"] = std
         novelty = {"descriptor_distance": None if standard is None else model.novelty.descriptor_distance(standard),
+                   "embedding_distance": model.novelty.embedding_distance(embedding),
                    "views": views, "one_sided": one_sided, "extractor_forced": forced, "widening": widening,
                    "beyond_calibration": model.novelty.beyond_calibration(features)}
     return Prediction(n_points=len(cloud), descriptors_out_of_range=outside,
                       n_descriptors=0 if descriptors is None else int(descriptors.shape[-1]), novelty=novelty,
-                      network_std=network_std, **values)
+                      network_std=network_std, embedding=embedding, **values)

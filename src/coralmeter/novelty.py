@@ -16,7 +16,13 @@ prediction can be unlike the training set in:
   ring or sphere, 0.92 for an 80° arc, 1 for a single direction), beyond the training
   scenes' (:attr:`Novelty.trained_one_sided`);
 * ``extractor_forced``: 1 when the cloud comes from another extractor than the training
-  clouds (``--force``), else 0.
+  clouds (``--force``), else 0;
+* ``embedding``: the distance of what the network makes of the cloud — the inputs of its
+  heads, averaged over the passes — to the training corals' (:class:`EmbeddingReference`:
+  standardised, whitened on their leading principal axes, :data:`K_NEIGHBOURS` nearest, in
+  units of the typical such distance, minus one, clipped at 0). The hand-made descriptors
+  miss shapes the generator never makes (a hollow tube, a table on a stem: within a source the
+  error falls as their distance grows); the network's own features see more of the shape.
 
 The relative σ then becomes ``sqrt((c·s)² + Σ_j (w_j·f_j)²)`` per target, where ``s`` is the
 network's own relative σ (its variance plus the spread of the passes, over μ), ``f_j`` the
@@ -44,14 +50,78 @@ from scipy.spatial import cKDTree
 from coralmeter.errors import CoralmeterError
 from coralmeter.inputs import TARGETS, Z_90
 
-VERSION = 3
-FEATURES = ("descriptors", "views", "one_sided", "extractor_forced")
+VERSION = 4
+FEATURES = ("descriptors", "views", "one_sided", "extractor_forced", "embedding")
 """The novelty features, in the order of :attr:`Novelty.weights`."""
+EARLIER_FEATURES = {3: FEATURES[:4]}
+"""The features of earlier record versions that still load (the later features weigh 0 there)."""
 K_NEIGHBOURS = 5
+EMBEDDING_AXES = 32
+"""Leading principal axes of the training embeddings that the embedding distance is taken along."""
 STANDARD_CLIP = 10.0
 """Standardised descriptors are clipped to ± this many training σ before distances are taken."""
 WIDENED_WARNING = 1.5
 """σ widened by more than this factor raises the ``unfamiliar`` warning."""
+
+
+@dataclass
+class EmbeddingReference:
+    """The training corals as the network sees them (its heads' inputs), for distances to them.
+
+    Attributes:
+        mean, scale: (F,) per-channel mean and standard deviation of the training embeddings.
+        axes: (P, F) their leading principal axes, each divided by its spread (whitening).
+        points: (N, P) the training embeddings projected on the axes.
+        typical: median mean distance of a training coral to its nearest training corals.
+    """
+
+    mean: np.ndarray
+    scale: np.ndarray
+    axes: np.ndarray
+    points: np.ndarray
+    typical: float
+
+    def __post_init__(self) -> None:
+        self.mean, self.scale = (np.asarray(a, dtype=np.float64) for a in (self.mean, self.scale))
+        self.axes, self.points = (np.asarray(a, dtype=np.float64) for a in (self.axes, self.points))
+        self._tree = cKDTree(self.points)
+
+    @classmethod
+    def from_embeddings(cls, embeddings: np.ndarray, axes: int = EMBEDDING_AXES) -> EmbeddingReference:
+        """The reference over (N, F) training embeddings."""
+        embeddings = np.asarray(embeddings, dtype=np.float64)
+        if embeddings.ndim != 2 or len(embeddings) <= K_NEIGHBOURS:
+            raise CoralmeterError(f"an embedding reference needs more than {K_NEIGHBOURS} corals, got {len(embeddings)}")
+        mean, scale = embeddings.mean(axis=0), embeddings.std(axis=0)
+        scale = np.where(scale > 1e-8, scale, 1.0)
+        centred = (embeddings - mean) / scale
+        _, singular, rows = np.linalg.svd(centred, full_matrices=False)
+        count = min(axes, len(singular))
+        keep = singular[:count] > 1e-6 * max(float(singular[0]), 1e-300)
+        spread = singular[:count][keep] / math.sqrt(len(centred))
+        whitening = rows[:count][keep] / spread[:, None]
+        points = centred @ whitening.T
+        distances, _ = cKDTree(points).query(points, k=K_NEIGHBOURS + 1)
+        typical = float(np.median(distances[:, 1:].mean(axis=1)))
+        return cls(mean=mean, scale=scale, axes=whitening, points=points, typical=max(typical, 1e-6))
+
+    def distance(self, embedding: np.ndarray) -> float:
+        """Mean distance of one (F,) embedding to its nearest training corals, in units of :attr:`typical`."""
+        embedding = np.asarray(embedding, dtype=np.float64)
+        if embedding.shape != self.mean.shape:
+            raise CoralmeterError(f"an embedding of {embedding.shape[-1]} channels against a reference of "
+                                  f"{len(self.mean)}: the widening was calibrated for another network")
+        distances, _ = self._tree.query(((embedding - self.mean) / self.scale) @ self.axes.T, k=K_NEIGHBOURS)
+        return float(np.mean(distances) / self.typical)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"mean": self.mean.tolist(), "scale": self.scale.tolist(), "axes": self.axes.tolist(),
+                "points": self.points.tolist(), "typical": self.typical}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> EmbeddingReference:
+        return cls(mean=data["mean"], scale=data["scale"], axes=data["axes"], points=data["points"],
+                   typical=float(data["typical"]))
 
 
 @dataclass
@@ -68,6 +138,7 @@ class Novelty:
         fitted_on: what the widening was fitted on (sources, counts, coverage).
         feature_max: per :data:`FEATURES`, the largest value among the calibration corals: the
             widening is not extrapolated past it (None: not recorded, the features are not capped).
+        embedding: the training corals' embeddings (None: the ``embedding`` feature is 0).
     """
 
     reference: np.ndarray
@@ -78,6 +149,7 @@ class Novelty:
     weights: dict[str, list[float]] = field(default_factory=lambda: {t: [0.0] * len(FEATURES) for t in TARGETS})
     fitted_on: dict[str, Any] = field(default_factory=dict)
     feature_max: list[float] | None = None
+    embedding: EmbeddingReference | None = None
 
     def __post_init__(self) -> None:
         self.reference = np.asarray(self.reference, dtype=np.float32)
@@ -100,20 +172,28 @@ class Novelty:
         distances, _ = self._tree.query(query, k=K_NEIGHBOURS)
         return float(np.mean(distances) / self.typical)
 
+    def embedding_distance(self, embedding: np.ndarray | None) -> float | None:
+        """The network embedding's distance to the training corals' (None without a reference or an embedding)."""
+        if self.embedding is None or embedding is None:
+            return None
+        return self.embedding.distance(embedding)
+
     def features(self, standardised: np.ndarray | None, views: int, one_sided: float | None = None,
-                 forced: bool = False) -> np.ndarray:
-        """The :data:`FEATURES` of one input (descriptors or one-sidedness None: that feature is 0)."""
+                 forced: bool = False, embedding: np.ndarray | None = None) -> np.ndarray:
+        """The :data:`FEATURES` of one input (descriptors, one-sidedness or embedding None: that feature is 0)."""
         distance = 0.0 if standardised is None else max(0.0, self.descriptor_distance(standardised) - 1.0)
         few = max(0.0, math.log(self.trained_views / max(int(views), 1)))
         sided = 0.0 if one_sided is None else max(0.0, float(one_sided) - self.trained_one_sided)
-        return np.array([distance, few, sided, float(bool(forced))])
+        seen = self.embedding_distance(embedding)
+        unlike = 0.0 if seen is None else max(0.0, seen - 1.0)
+        return np.array([distance, few, sided, float(bool(forced)), unlike])
 
     def relative_std(self, target: str, network_relative: float, features: np.ndarray) -> float:
         """The widened relative σ (σ / μ) of one target (features capped at :attr:`feature_max`)."""
-        weights = np.asarray(self.weights[target], dtype=float)
-        features = np.asarray(features, dtype=float)
+        weights = _per_feature(self.weights[target])
+        features = _per_feature(features)
         if self.feature_max is not None:
-            features = np.minimum(features, np.asarray(self.feature_max, dtype=float))
+            features = np.minimum(features, _per_feature(self.feature_max))
         return float(math.sqrt((self.scale[target] * network_relative) ** 2 + float(np.sum((weights * features) ** 2))))
 
     def beyond_calibration(self, features: np.ndarray) -> list[str]:
@@ -121,28 +201,38 @@ class Novelty:
         some target's σ widens with them: there σ is a lower bound of what the error may be."""
         if self.feature_max is None:
             return []
-        used = np.any([np.asarray(w) > 0 for w in self.weights.values()], axis=0)
-        return [name for name, value, top, weighs in zip(FEATURES, features, self.feature_max, used)
-                if weighs and value > top]
+        used = np.any([_per_feature(w) > 0 for w in self.weights.values()], axis=0)
+        ranges = zip(FEATURES, _per_feature(features), _per_feature(self.feature_max), used)
+        return [name for name, value, top, weighs in ranges if weighs and value > top]
 
     def to_dict(self) -> dict[str, Any]:
         return {"version": VERSION, "features": list(FEATURES), "reference": self.reference.tolist(),
                 "typical": self.typical, "trained_views": self.trained_views,
                 "trained_one_sided": self.trained_one_sided, "scale": dict(self.scale),
                 "weights": {t: list(map(float, w)) for t, w in self.weights.items()}, "fitted_on": dict(self.fitted_on),
-                "feature_max": None if self.feature_max is None else list(map(float, self.feature_max))}
+                "feature_max": None if self.feature_max is None else list(map(float, self.feature_max)),
+                "embedding": None if self.embedding is None else self.embedding.to_dict()}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Novelty | None:
         """The record's novelty, or None when it was written for other features (then σ is not widened)."""
-        if data.get("version") != VERSION or list(data.get("features", ())) != list(FEATURES):
+        features = {VERSION: FEATURES, **EARLIER_FEATURES}.get(data.get("version"))
+        if features is None or list(data.get("features", ())) != list(features):
             return None
+        embedding = data.get("embedding")
         return cls(reference=np.asarray(data["reference"], dtype=np.float32), typical=float(data["typical"]),
                    trained_views=int(data["trained_views"]), trained_one_sided=float(data["trained_one_sided"]),
                    scale={t: float(v) for t, v in data["scale"].items()},
                    weights={t: [float(x) for x in w] for t, w in data["weights"].items()},
                    fitted_on=dict(data.get("fitted_on", {})),
-                   feature_max=None if data.get("feature_max") is None else [float(x) for x in data["feature_max"]])
+                   feature_max=None if data.get("feature_max") is None else [float(x) for x in data["feature_max"]],
+                embedding=None if embedding is None else EmbeddingReference.from_dict(embedding))
+
+
+def _per_feature(values: Sequence[float] | np.ndarray) -> np.ndarray:
+    """One value per :data:`FEATURES`: a widening fitted with fewer features weighs the later ones 0."""
+    values = np.asarray(values, dtype=float)
+    return np.concatenate([values, np.zeros(len(FEATURES) - len(values))]) if len(values) < len(FEATURES) else values
 
 
 def one_sidedness(positions: np.ndarray, centre: np.ndarray) -> float:

@@ -23,7 +23,7 @@ from coralmeter.inputs import TARGETS
 from coralmeter.io.dataset import Dataset
 from coralmeter.io.scene import load_scene
 from coralmeter.models.descriptors import DescriptorCache, model_descriptors
-from coralmeter.novelty import K_NEIGHBOURS, CalibrationRow, Novelty, coverage, fit_widening
+from coralmeter.novelty import K_NEIGHBOURS, CalibrationRow, EmbeddingReference, Novelty, coverage, fit_widening
 
 log = logging.getLogger(__name__)
 
@@ -46,16 +46,18 @@ def _corals(model: LoadedModel, dataset_root: Path, split: str, extractor: str |
 
 def reference_set(model: LoadedModel, dataset_root: str | Path, split: str = "train",
                   progress: bool = False) -> Novelty:
-    """The (unfitted) novelty measure over a dataset split's standardised descriptors."""
+    """The (unfitted) novelty measure over a dataset split's standardised descriptors and the
+    network's embeddings of them."""
     from tqdm.auto import tqdm
 
     if not model.network.n_descriptors:
         raise CoralmeterError(f"{model.source} reads no descriptors: its σ cannot be widened by distance to the "
                               "training set (train with the descriptors on)")
-    standard, views, sided = [], [], []
+    standard, views, sided, embeddings = [], [], [], []
     for _, cloud, scene, cache in tqdm(list(_corals(model, Path(dataset_root), split)), desc="reference",
                                        disable=not progress, unit="coral"):
         standard.append(standardised_descriptors(model, model_descriptors(model.settings, cloud, scene, cache)))
+        embeddings.append(predict_cloud(model, cloud, calibrated=False, scene=scene, cache=cache).embedding)
         count, one_sided = capture_geometry(scene, cloud.centre)
         views.append(count)
         sided.append(one_sided)
@@ -64,8 +66,10 @@ def reference_set(model: LoadedModel, dataset_root: str | Path, split: str = "tr
                               f"clouds: a reference set needs more than {K_NEIGHBOURS} (hundreds are better; extract "
                               "the split first)")
     # the fewest views the training saw (a twentieth of its scenes had as few or fewer): σ widens below them
-    return Novelty.from_reference(np.stack(standard), trained_views=int(np.percentile(views, 5)),
-                                  trained_one_sided=float(np.median(sided)))
+    novelty = Novelty.from_reference(np.stack(standard), trained_views=int(np.percentile(views, 5)),
+                                     trained_one_sided=float(np.median(sided)))
+    novelty.embedding = EmbeddingReference.from_embeddings(np.stack(embeddings))
+    return novelty
 
 
 def split_fit_entry(entry: str | Path) -> tuple[Path, str | None]:
@@ -98,7 +102,7 @@ def calibration_rows(model: LoadedModel, novelty: Novelty, dataset_root: str | P
                                    mean={t: float(getattr(prediction, t)) for t in TARGETS},
                                    network_std=dict(prediction.network_std),
                                    features=novelty.features(standard, *capture_geometry(scene, cloud.centre),
-                                                             forced=forced)))
+                                                             forced=forced, embedding=prediction.embedding)))
     if not rows:
         raise CoralmeterError(f"no {split} corals of {dataset_root} have {extractor} clouds: "
                               "run 'coralmeter extract' for them first")

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import torch
 import torch.nn.functional as F
@@ -129,8 +130,13 @@ class CoralRegressor(nn.Module):
         standard = (descriptors - self.descriptor_mean) / self.descriptor_std
         return int((standard.abs() > DESCRIPTOR_CLAMP).sum())
 
-    def forward(self, x: Tensor, descriptors: Tensor | None = None) -> dict[str, tuple[Tensor, Tensor]]:
+    def forward(self, x: Tensor, descriptors: Tensor | None = None,
+                with_features: bool = False) -> Any:
         """Mean and log variance of each target, in linear space.
+
+        With ``with_features``, also each head's input (the backbone's global feature and the
+        descriptor embedding): what the network makes of the cloud, for telling unfamiliar
+        inputs (:mod:`coralmeter.novelty`); returned as ``(outputs, {target: (B, F)})``.
 
         Shape:
             - x: (B, N, 3 or 4)
@@ -141,7 +147,7 @@ class CoralRegressor(nn.Module):
         if self.n_descriptors and (descriptors is None or descriptors.shape[-1] != self.n_descriptors):
             raise ValueError(f"this regressor needs (B, {self.n_descriptors}) descriptors of each cloud")
         shared = self.backbone(x) if self.shared_backbone else None
-        outputs = {}
+        outputs, features = {}, {}
         for number, target in enumerate(TARGETS):
             feature = shared if shared is not None else self.backbones[target](x)
             if self.n_descriptors:
@@ -149,11 +155,12 @@ class CoralRegressor(nn.Module):
                 standard = ((descriptors - self.descriptor_mean) / self.descriptor_std).clamp(-DESCRIPTOR_CLAMP,
                                                                                                DESCRIPTOR_CLAMP)
                 feature = torch.cat([feature, self.descriptor_mlps[target](standard)], dim=-1)
+            features[target] = feature
             raw = self.heads[target](feature)
             log_mean = soft_clamp(raw[:, 0], *LOG_MEAN_RANGE) + self.log_prior[number]
             log_space_log_var = soft_clamp(raw[:, 1], *LOG_VARIANCE_RANGE)
             outputs[target] = (torch.exp(log_mean), log_space_log_var + 2.0 * log_mean)
-        return outputs
+        return (outputs, features) if with_features else outputs
 
 
 def build_regressor(settings: ModelSettings, in_channels: int = 4) -> CoralRegressor:
