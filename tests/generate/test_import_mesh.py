@@ -62,3 +62,32 @@ def test_import_adds_rows_and_is_idempotent(tmp_path, capsys):
     assert len(records) == 1 and records[0].split == "test" and records[0].source == "import:open_box.ply"
     assert records[0].volume == pytest.approx(0.25, rel=1e-6)
     assert Dataset(root).mesh_path(records[0].id).is_file()
+
+
+def _with_a_sliver(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+    """``mesh`` with one edge split at its midpoint on one side only, closed by a zero-area sliver
+    face (a T-junction, as booleans leave them): still a closed volume as written."""
+    vertices, faces = mesh.vertices.copy(), mesh.faces.copy()
+    a, b, x = faces[0]
+    middle = len(vertices)
+    vertices = np.vstack([vertices, (vertices[a] + vertices[b]) / 2])
+    faces = np.vstack([faces[1:], [[a, middle, x], [middle, b, x], [a, b, middle]]])
+    return trimesh.Trimesh(vertices, faces, process=False)
+
+
+def test_a_thin_mesh_that_merging_would_open_is_taken_as_written(tmp_path):
+    plate = _with_a_sliver(trimesh.creation.box((1.0, 1.0, 0.01)))
+    assert plate.is_volume
+    merged = plate.copy()
+    merged.merge_vertices()
+    merged.update_faces(merged.nondegenerate_faces())
+    assert not merged.is_watertight  # what loading used to do: the sliver goes, a hole opens
+    plate.export(tmp_path / "plate.ply")
+    mesh, info = prepare_mesh(tmp_path / "plate.ply")
+    assert info["taken_as_written"] and info["repair"]["method"] == "kept" and mesh.is_volume
+    assert mesh.volume == pytest.approx(0.01, rel=1e-6)  # normalised: the longest side is 1 already
+    # without repair, a mesh that is not closed as written either is still refused, with the reason
+    open_plate = trimesh.Trimesh(plate.vertices, plate.faces[:-3], process=False)
+    open_plate.export(tmp_path / "open.ply")
+    with pytest.raises(CoralmeterError, match="open.ply.*drop --no-repair"):
+        prepare_mesh(tmp_path / "open.ply", repair_mesh=False)

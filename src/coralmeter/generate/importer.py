@@ -67,10 +67,30 @@ def prepare_mesh(path: str | Path, cap_base: bool = False, repair_mesh: bool = T
     try:
         mesh, report = repair(mesh, max_faces=max_faces, allow_repair=repair_mesh)
     except CoralmeterError as error:
-        hint = "" if repair_mesh else ": drop --no-repair to repair it, or pass --cap-base to close the base of a scan"
-        raise CoralmeterError(f"{path}: {error}{hint}") from error
+        written = _closed_as_written(path)
+        if written is None:
+            hint = "" if repair_mesh else ": drop --no-repair to repair it, or pass --cap-base to close the base of a scan"
+            raise CoralmeterError(f"{path}: {error}{hint}") from error
+        # Merging coincident vertices and dropping the zero-area faces between them (slivers
+        # along a T-junction, as booleans leave them) can open a surface that is closed as
+        # written; a thin one then has no repair. Taken as written, it needs none.
+        log.info("%s: merging its coincident vertices opened it (%s); taken as written, it is closed", path, error)
+        info["holes_capped"], info["taken_as_written"] = 0, True
+        try:
+            mesh, report = repair(written, max_faces=max_faces, allow_repair=repair_mesh)
+        except CoralmeterError as again:
+            raise CoralmeterError(f"{path}: {again}") from again
     info["repair"] = report.to_dict()
     return mesh, info
+
+
+def _closed_as_written(path: Path) -> trimesh.Trimesh | None:
+    """The file's mesh without merging or dropping anything, when that is a closed volume (else None)."""
+    try:
+        mesh = trimesh.load(path, force="mesh", process=False)
+    except Exception:  # read once already: a second failure means nothing more to try
+        return None
+    return mesh if len(mesh.faces) and mesh.is_volume else None
 
 
 def import_meshes(paths: list[str | Path], dataset_root: str | Path, cap_base: bool = False,
