@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# Refit the σ widening of a trained model (default: the shipped default.pt) with this version's
+# novelty features, on the calibration sets of benchmarks/trust_sets.sh (resumable: a result
+# already written is kept).
+#
+#   bash benchmarks/recalibrate_shipped.sh DATA_DIR
+#
+#   DATA_DIR/ref_mix      the reference: the train corals of the mix parts the model learnt from
+#                         (REFERENCE, default: mix0_ring30 and mix6_section80 of benchmarks/train_mix.sh)
+#   OUT (default DATA_DIR/recalibrated.pt)  the model with its widening fitted on val_ring,
+#                         val_ring8, val_ring4, val_section80, val_sphere, val_carve (carve clouds
+#                         forced) and, where they exist, INF_CAL (default: inf_cal and infn_r30,
+#                         Infinigen corals of factory seeds >= 10 000, never the evaluation seeds)
+#
+# Then compare it with the model it came from on the held-out sets, e.g.
+#   python benchmarks/generalisation.py --out DATA_DIR/gen --model before=default.pt after=OUT \
+#       --sets DATA_DIR/test1250 DATA_DIR/test_ring8 DATA_DIR/test_ring4 DATA_DIR/test_section80 \
+#       DATA_DIR/test_sphere DATA_DIR/inf_eval DATA_DIR/scans
+source "$(dirname "$0")/common.sh" "$@"
+checkpoint=${CHECKPOINT:-$here/../src/coralmeter/weights/default.pt}
+out=${OUT:-$data/recalibrated.pt}
+read -ra reference <<< "${REFERENCE:-mix0_ring30 mix6_section80}"
+read -ra inf_cal <<< "${INF_CAL:-inf_cal infn_r30}"
+
+sources=()
+for name in "${reference[@]}"; do sources+=("$data/$name"); done
+"$python" "$here/merge_datasets.py" "$data/ref_mix" "${sources[@]}"
+fit=("$data/val_ring" "$data/val_ring8" "$data/val_ring4" "$data/val_section80" "$data/val_sphere" "$data/val_carve@carve")
+for name in "${inf_cal[@]}"; do
+    if [ -f "$data/$name/corals.csv" ]; then fit+=("$data/$name"); fi
+done
+if [ ! -f "$out" ]; then
+    "${coralmeter[@]}" calibrate --checkpoint "$checkpoint" --reference "$data/ref_mix" --reference-split train \
+        --fit "${fit[@]}" --out "$out"
+fi
