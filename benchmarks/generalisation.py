@@ -2,7 +2,8 @@
 
 Rows are evaluation sets, each a dataset folder (its name is the row's, or ``NAME=DIR``;
 ``DIR:SPLIT`` picks a split, default all); columns are, per model or baseline, volume and
-area MAPE (median) and the share of truths inside μ ± 1.645σ. Every set must be extracted as
+area MAPE (median) and the share of truths inside μ ± 1.645σ (``--width``: and the median
+half-width of those intervals, 1.645σ/μ, so that a coverage is read with what it costs). Every set must be extracted as
 the models' recipes say (``benchmarks/trust_sets.sh`` builds the shipped model's).
 
     python benchmarks/generalisation.py --out /work/data/generalisation \\
@@ -28,7 +29,7 @@ import numpy as np
 from coralmeter.evaluate.metrics import regression_metrics
 from coralmeter.evaluate.predictions import predict_split, write_predictions
 from coralmeter.inference import load_model
-from coralmeter.inputs import TARGETS
+from coralmeter.inputs import TARGETS, Z_90
 from coralmeter.io.dataset import Dataset
 
 
@@ -51,13 +52,15 @@ def _rows(path: Path) -> list[dict]:
                  for k, v in row.items()} for row in csv.DictReader(handle)]
 
 
-def _summary(rows: list[dict], target: str) -> tuple[float, float, float | None]:
-    """MAPE, median APE and 90 % coverage (None without σ) of one target."""
+def _summary(rows: list[dict], target: str) -> tuple[float, float, float | None, float | None]:
+    """MAPE, median APE, 90 % coverage and the median half-width 1.645σ/μ in % (None without σ) of one target."""
     def column(name: str) -> np.ndarray:
         return np.array([r[name] if isinstance(r[name], float) else math.nan for r in rows])
 
-    metrics = regression_metrics(column(target), column(f"{target}_pred"), column(f"{target}_std"))
-    return metrics["mape_mean"], metrics["mape_median"], metrics["coverage_90"]
+    predicted, std = column(f"{target}_pred"), column(f"{target}_std")
+    metrics = regression_metrics(column(target), predicted, std)
+    width = None if np.isnan(std).all() else float(np.nanmedian(100 * Z_90 * std / predicted))
+    return metrics["mape_mean"], metrics["mape_median"], metrics["coverage_90"], width
 
 
 def main() -> None:
@@ -68,6 +71,8 @@ def main() -> None:
                         help="geometric baselines (coralmeter baseline): NAME or NAME:option=value,...")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--by-form", action="store_true", help="one more row per growth form of each set")
+    parser.add_argument("--width", action="store_true",
+                        help="also the median half-width of the intervals, 1.645σ/μ in % (how wide a coverage costs)")
     args = parser.parse_args()
 
     columns: list[tuple[str, object]] = []
@@ -103,8 +108,9 @@ def main() -> None:
                 write_predictions(path, rows)
             results.setdefault(name, {})[label] = _rows(path)
 
-    header = "| set | n | " + " | ".join(f"{label} volume MAPE (median) · cov90 | {label} area MAPE (median) · cov90"
-                                         for label, _ in columns) + " |"
+    width = " · ±1.645σ/μ" if args.width else ""
+    header = "| set | n | " + " | ".join(f"{label} volume MAPE (median) · cov90{width} | "
+                                         f"{label} area MAPE (median) · cov90{width}" for label, _ in columns) + " |"
     print(header)
     print("|" + "---|" * (2 + 2 * len(columns)))
     for name, by_column in results.items():
@@ -118,9 +124,10 @@ def main() -> None:
                 rows = [r for r in by_column[label] if form is None or _form(r) == form]
                 n = len(rows)
                 for target in TARGETS:
-                    mape, median, covered = _summary(rows, target)
+                    mape, median, covered, width = _summary(rows, target)
                     cov = "–" if covered is None else f"{covered:.2f}"
-                    cells.append(f"{mape:.1f} ({median:.1f}) · {cov}")
+                    wide = f" · ±{width:.0f} %" if args.width and width is not None else ""
+                    cells.append(f"{mape:.1f} ({median:.1f}) · {cov}{wide}")
             print(f"| {row_name} | {n} | " + " | ".join(cells) + " |")
 
 
