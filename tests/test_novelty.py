@@ -231,3 +231,7 @@ def test_sigma_widens_with_the_network_embedding_of_an_unlike_cloud():
     assert unlike.novelty["embedding_distance"] > 2 * like.novelty["embedding_distance"]
     assert unlike.novelty["widening"]["volume"] > like.novelty["widening"]["volume"]
     assert unlike.volume == predict_cloud(_model(), _cloud(seed=99, stretch=0.05)).volume  # μ untouched
+    model.novelty.weights = {"volume": [0, 0, 0, 0, 5.0], "surface_area": [0, 0, 0, 0, 5.0]}
+    (unfamiliar,) = [w for w in novelty_warnings(predict_cloud(model, _cloud(seed=99, stretch=0.05)))
+                     if w["code"] == "unfamiliar"]
+    assert "what the network makes of it" in unfamiliar["message"]

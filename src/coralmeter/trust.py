@@ -127,9 +127,10 @@ def novelty_warnings(prediction: Prediction) -> list[WarningEntry]:
     if max(novelty["widening"].values()) <= WIDENED_WARNING:
         return found
     widening = novelty["widening"]
-    distance = novelty.get("descriptor_distance")
+    distance, seen = novelty.get("descriptor_distance"), novelty.get("embedding_distance")
     why = [] if distance is None else [f"its descriptors lie {distance:.1f}× as far from the training corals as "
                                        "they lie from each other"]
+    why += [] if seen is None else [f"what the network makes of it lies {seen:.1f}× as far from what it makes of them"]
     return [warning("unfamiliar", f"σ widened ×{widening['volume']:.1f} (volume) and ×{widening['surface_area']:.1f} "
                                   f"(area) because the input is unlike the training set"
                                   + (": " + "; ".join(why) if why else ""))] + found
