@@ -149,12 +149,14 @@ def test_the_shipped_model_records_its_whole_recipe():
     # trained on many captures: what varied among its training scenes is not part of its recipe
     assert not {"views", "layout", "fov_range_deg", "margin"} & set(recipe.render)
     # σ widening for unlike inputs, fitted on held-out captures and sources
-    from coralmeter.novelty import FEATURES
+    from coralmeter.novelty import EARLIER_FEATURES, FEATURES
 
     novelty = model.novelty
     # σ widens below the fewest views it trained on (rings of 8), not below the typical 30
     assert novelty is not None and novelty.trained_views == 8 and len(novelty.reference) >= 100
-    assert all(len(novelty.weights[t]) == len(FEATURES) for t in ("volume", "surface_area"))
+    # a widening of this version or of one that still loads (its later features then weigh 0)
+    known = {len(FEATURES)} | {len(features) for features in EARLIER_FEATURES.values()}
+    assert all(len(novelty.weights[t]) in known for t in ("volume", "surface_area"))
     assert model.calibration == novelty.scale
 
 
