@@ -64,22 +64,22 @@ def prepare_mesh(path: str | Path, cap_base: bool = False, repair_mesh: bool = T
         mesh = cap_holes(mesh)
     if mesh.is_watertight:
         trimesh.repair.fix_normals(mesh, multibody=True)
+    hint = "" if repair_mesh else ": drop --no-repair to repair it, or pass --cap-base to close the base of a scan"
     try:
         mesh, report = repair(mesh, max_faces=max_faces, allow_repair=repair_mesh)
     except CoralmeterError as error:
-        written = _closed_as_written(path)
-        if written is None:
-            hint = "" if repair_mesh else ": drop --no-repair to repair it, or pass --cap-base to close the base of a scan"
-            raise CoralmeterError(f"{path}: {error}{hint}") from error
         # Merging coincident vertices and dropping the zero-area faces between them (slivers
         # along a T-junction, as booleans leave them) can open a surface that is closed as
         # written; a thin one then has no repair. Taken as written, it needs none.
+        written = None if mesh.is_watertight else _closed_as_written(path)
+        if written is None:
+            raise CoralmeterError(f"{path}: {error}{hint}") from error
         log.info("%s: merging its coincident vertices opened it (%s); taken as written, it is closed", path, error)
         info["holes_capped"], info["taken_as_written"] = 0, True
         try:
             mesh, report = repair(written, max_faces=max_faces, allow_repair=repair_mesh)
         except CoralmeterError as again:
-            raise CoralmeterError(f"{path}: {again}") from again
+            raise CoralmeterError(f"{path}: {again}{hint}") from again
     info["repair"] = report.to_dict()
     return mesh, info
 
