@@ -172,3 +172,24 @@ def test_train_ids_listed_twice_are_drawn_twice_an_epoch(small_dataset):
     assert [item["id"] for item in drawn] == [ids[0], ids[1], ids[1], ids[1]]
     assert not (drawn[1]["points"] == drawn[2]["points"]).all()  # each draw its own points
     assert twice.target_medians() == once.target_medians()  # the prior is the corals', not the draws'
+
+
+def test_the_best_checkpoint_can_watch_the_validation_error(small_dataset, tmp_path):
+    import torch
+
+    from coralmeter.errors import CoralmeterError
+
+    config = preset("tiny")
+    config.max_epochs, config.monitor = 2, "val_mape"
+    result = train(small_dataset, tmp_path / "mape", config, progress=False)
+    logged = (tmp_path / "mape" / "metrics.csv").read_text().splitlines()
+    header = logged[0].split(",")
+    rows = [dict(zip(header, line.split(","))) for line in logged[1:]]
+    errors = {int(r["epoch"]): float(r["val_mape"]) for r in rows if r.get("val_mape")}
+    assert len(errors) == 2
+    saved = torch.load(result.best_checkpoint, weights_only=False)
+    assert errors[saved["epoch"]] == min(errors.values())
+    assert any("'monitor': 'val_mape'" in name for name in saved["callbacks"])
+    config.monitor = "val_nll"
+    with pytest.raises(CoralmeterError, match="--monitor val_nll: choose one of val_loss, val_mape"):
+        train(small_dataset, tmp_path / "bad", config, progress=False)

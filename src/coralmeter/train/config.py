@@ -39,6 +39,9 @@ class TrainConfig:
     """Upper bound on epochs."""
     patience: int = 35
     """Early stopping: epochs without validation improvement."""
+    monitor: str = "val_loss"
+    """What early stopping and the best checkpoint watch: val_loss (the paper's) or val_mape (the sum
+    of the volume and area validation MAPEs; for fine-tunes, where the loss can fall while the error grows)."""
     augment: bool = True
     """Random bbox-preserving symmetries (quarter turns about z, mirror) during training."""
     seed: int = 0

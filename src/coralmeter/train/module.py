@@ -74,11 +74,14 @@ class CoralModule(L.LightningModule):
     def on_validation_epoch_end(self) -> None:
         if not self._val_outputs:
             return
+        total = 0.0
         for target in TARGETS:
             mu = torch.cat([o[f"{target}_mu"] for o in self._val_outputs])
             truth = torch.cat([o[target] for o in self._val_outputs])
             mape = (100.0 * (mu - truth).abs() / truth).mean()
             self.log(f"val_mape_{target}", mape, prog_bar=True, sync_dist=True)
+            total = total + mape
+        self.log("val_mape", total, sync_dist=True)
         self._val_outputs.clear()
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:

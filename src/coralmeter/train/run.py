@@ -27,6 +27,9 @@ from coralmeter.train.module import CoralModule, seed_everything
 
 log = logging.getLogger(__name__)
 
+MONITORS = ("val_loss", "val_mape")
+"""What early stopping and the best checkpoint may watch (:attr:`TrainConfig.monitor`)."""
+
 
 @dataclass
 class TrainResult:
@@ -76,6 +79,8 @@ def train(dataset_root: str | Path, out: str | Path, config: TrainConfig, resume
     for name in ("lightning.pytorch", "lightning.fabric"):
         logging.getLogger(name).setLevel(logging.WARNING)
     out = Path(out)
+    if config.monitor not in MONITORS:
+        raise CoralmeterError(f"--monitor {config.monitor}: choose one of {', '.join(MONITORS)}")
     if out.exists() and not out.is_dir():
         raise CoralmeterError(f"--out {out} is a file: give a folder for the run")
     out.mkdir(parents=True, exist_ok=True)
@@ -100,9 +105,9 @@ def train(dataset_root: str | Path, out: str | Path, config: TrainConfig, resume
     train_loader = DataLoader(train_set, batch_size=config.batch_size, shuffle=True, collate_fn=collate,
                               num_workers=config.num_workers, drop_last=len(train_set) > config.batch_size)
     val_loader = DataLoader(val_set, batch_size=config.batch_size, collate_fn=collate, num_workers=config.num_workers)
-    checkpoint = ModelCheckpoint(dirpath=out / "checkpoints", filename="best", monitor="val_loss", mode="min",
+    checkpoint = ModelCheckpoint(dirpath=out / "checkpoints", filename="best", monitor=config.monitor, mode="min",
                                  save_last=True, save_top_k=1)
-    callbacks = [checkpoint, EarlyStopping(monitor="val_loss", mode="min", patience=config.patience)]
+    callbacks = [checkpoint, EarlyStopping(monitor=config.monitor, mode="min", patience=config.patience)]
     trainer = L.Trainer(
         default_root_dir=out, max_epochs=config.max_epochs, accelerator=config.accelerator, devices=config.devices,
         num_nodes=config.num_nodes, strategy=config.strategy, callbacks=callbacks,
