@@ -64,6 +64,12 @@ WIDENED_WARNING = 1.5
 """σ widened by more than this factor raises the ``unfamiliar`` warning."""
 
 
+def _typical_distance(points: np.ndarray) -> float:
+    """Median over the points of the mean distance to their :data:`K_NEIGHBOURS` nearest others (≥ 1e-6)."""
+    distances, _ = cKDTree(points).query(points, k=K_NEIGHBOURS + 1)
+    return max(float(np.median(distances[:, 1:].mean(axis=1))), 1e-6)
+
+
 @dataclass
 class EmbeddingReference:
     """The training corals as the network sees them (its heads' inputs), for distances to them.
@@ -101,9 +107,7 @@ class EmbeddingReference:
         spread = singular[:count][keep] / math.sqrt(len(centred))
         whitening = rows[:count][keep] / spread[:, None]
         points = centred @ whitening.T
-        distances, _ = cKDTree(points).query(points, k=K_NEIGHBOURS + 1)
-        typical = float(np.median(distances[:, 1:].mean(axis=1)))
-        return cls(mean=mean, scale=scale, axes=whitening, points=points, typical=max(typical, 1e-6))
+        return cls(mean=mean, scale=scale, axes=whitening, points=points, typical=_typical_distance(points))
 
     def distance(self, embedding: np.ndarray) -> float:
         """Mean distance of one (F,) embedding to its nearest training corals, in units of :attr:`typical`."""
@@ -161,9 +165,7 @@ class Novelty:
         standardised = np.clip(np.asarray(standardised, dtype=np.float32), -STANDARD_CLIP, STANDARD_CLIP)
         if len(standardised) <= K_NEIGHBOURS:
             raise CoralmeterError(f"a reference set needs more than {K_NEIGHBOURS} corals, got {len(standardised)}")
-        distances, _ = cKDTree(standardised).query(standardised, k=K_NEIGHBOURS + 1)
-        typical = float(np.median(distances[:, 1:].mean(axis=1)))
-        return cls(reference=standardised, typical=max(typical, 1e-6), trained_views=int(trained_views),
+        return cls(reference=standardised, typical=_typical_distance(standardised), trained_views=int(trained_views),
                    trained_one_sided=float(trained_one_sided))
 
     def descriptor_distance(self, standardised: np.ndarray) -> float:
