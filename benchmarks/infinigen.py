@@ -20,6 +20,7 @@ from pathlib import Path
 
 from coralmeter.errors import CoralmeterError
 from coralmeter.generate.infinigen import FACTORIES, InfinigenGenerator
+from coralmeter.io.atomic import write_json
 
 
 def _one(job: tuple[str, int, str, bool]) -> dict:
@@ -69,7 +70,7 @@ def main() -> None:
     report = args.out / "report.json"
     earlier = json.loads(report.read_text()) if report.is_file() else []
     done = {(r["form"], r["seed"]) for r in rows}
-    report.write_text(json.dumps([r for r in earlier if (r["form"], r["seed"]) not in done] + rows, indent=2))
+    write_json(report, [r for r in earlier if (r["form"], r["seed"]) not in done] + rows)
     print("| form | seed | s | faces in → out | outcome | volume (scanline, inside[, lines through the crossing surface]) "
           "| area (scanline) |")
     print("|---|---|---|---|---|---|---|")
