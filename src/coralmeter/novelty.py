@@ -260,6 +260,7 @@ class CalibrationRow:
     mean: dict[str, float]
     network_std: dict[str, float]
     features: np.ndarray
+    coral_id: str = ""
 
 
 def _source_weights(sources: Sequence[str]) -> np.ndarray:

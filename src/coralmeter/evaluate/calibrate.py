@@ -102,7 +102,8 @@ def calibration_rows(model: LoadedModel, novelty: Novelty, dataset_root: str | P
                                    mean={t: float(getattr(prediction, t)) for t in TARGETS},
                                    network_std=dict(prediction.network_std),
                                    features=novelty.features(standard, *capture_geometry(scene, cloud.centre),
-                                                             forced=forced, embedding=prediction.embedding)))
+                                                             forced=forced, embedding=prediction.embedding),
+                                   coral_id=record.id))
     if not rows:
         raise CoralmeterError(f"no {split} corals of {dataset_root} have {extractor} clouds: "
                               "run 'coralmeter extract' for them first")

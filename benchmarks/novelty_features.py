@@ -1,0 +1,54 @@
+"""Each coral's novelty features under a calibrated model, one CSV row per coral (for studying the σ widening).
+
+    python benchmarks/novelty_features.py --model /work/data/recalibrated.pt --out /work/data/features.csv \\
+        --sets /work/data/val_ring /work/data/val_ring4 /work/data/infn_r30 /work/data/val_carve@carve
+
+Columns: set, id, morphology, per target the truth, μ and the network's σ, then the features of
+:mod:`coralmeter.novelty` (distances to the model's reference set, as its widening sees them).
+``DIR@EXTRACTOR`` forces that extractor's clouds on the model, as ``calibrate --fit`` does.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from pathlib import Path
+
+from coralmeter.evaluate.calibrate import calibration_rows, split_fit_entry
+from coralmeter.inference import load_model
+from coralmeter.inputs import TARGETS
+from coralmeter.io.atomic import atomic_path
+from coralmeter.io.dataset import Dataset
+from coralmeter.novelty import FEATURES
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--model", required=True, help="a calibrated model file (its novelty reference is used)")
+    parser.add_argument("--sets", nargs="+", required=True, help="dataset folders, DIR@EXTRACTOR to force an extractor")
+    parser.add_argument("--split", default="all")
+    parser.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args()
+    model = load_model(args.model)
+    if model.novelty is None:
+        parser.error(f"--model {args.model} has no fitted novelty reference: give a model written by 'coralmeter calibrate'")
+    columns = ["set", "id", "morphology"] + [f"{t}_{k}" for t in TARGETS for k in ("truth", "mean", "network_std")] \
+        + list(FEATURES)
+    lines = []
+    for entry in args.sets:
+        root, extractor = split_fit_entry(entry)
+        forms = {r.id: r.morphology for r in Dataset(root).records()}
+        for row in calibration_rows(model, model.novelty, root, args.split, progress=True, extractor=extractor):
+            lines.append({"set": row.source, "id": row.coral_id, "morphology": forms[row.coral_id],
+                          **{f"{t}_{k}": getattr(row, attr)[t] for t in TARGETS
+                             for k, attr in (("truth", "truth"), ("mean", "mean"), ("network_std", "network_std"))},
+                          **dict(zip(FEATURES, row.features.tolist()))})
+    with atomic_path(args.out) as tmp, tmp.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=columns)
+        writer.writeheader()
+        writer.writerows(lines)
+    print(f"{len(lines)} corals written to {args.out}")
+
+
+if __name__ == "__main__":
+    main()
