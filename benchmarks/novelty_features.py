@@ -6,6 +6,9 @@
 Columns: set, id, morphology, per target the truth, μ and the network's σ, then the features of
 :mod:`coralmeter.novelty` (distances to the model's reference set, as its widening sees them).
 ``DIR@EXTRACTOR`` forces that extractor's clouds on the model, as ``calibrate --fit`` does.
+Then prints one row per set: mean of each feature, median and 90th percentile of the embedding
+distance, MAPE per target, and the share of its corals whose embedding distance lies above the
+90th percentile of the first set's (how well that feature would single the set out).
 """
 
 from __future__ import annotations
@@ -13,6 +16,8 @@ from __future__ import annotations
 import argparse
 import csv
 from pathlib import Path
+
+import numpy as np
 
 from coralmeter.evaluate.calibrate import calibration_rows, split_fit_entry
 from coralmeter.inference import load_model
@@ -47,7 +52,24 @@ def main() -> None:
         writer = csv.DictWriter(handle, fieldnames=columns)
         writer.writeheader()
         writer.writerows(lines)
-    print(f"{len(lines)} corals written to {args.out}")
+    print(f"{len(lines)} corals written to {args.out}\n")
+    _summary(lines)
+
+
+def _summary(lines: list[dict]) -> None:
+    sets = list(dict.fromkeys(line["set"] for line in lines))
+    first = np.array([line["embedding"] for line in lines if line["set"] == sets[0]])
+    bar = float(np.quantile(first, 0.9))
+    print("| set | n | " + " | ".join(f"mean {f}" for f in FEATURES) + " | embedding median / p90 | "
+          + " | ".join(f"{t} MAPE %" for t in TARGETS) + f" | embedding > {sets[0]}'s p90 ({bar:.2f}) |")
+    print("|---" * (len(FEATURES) + len(TARGETS) + 4) + "|")
+    for name in sets:
+        part = [line for line in lines if line["set"] == name]
+        embedding = np.array([line["embedding"] for line in part])
+        mape = [100 * np.mean([abs(line[f"{t}_mean"] / line[f"{t}_truth"] - 1) for line in part]) for t in TARGETS]
+        print(f"| {name} | {len(part)} | " + " | ".join(f"{np.mean([line[f] for line in part]):.2f}" for f in FEATURES)
+              + f" | {np.median(embedding):.2f} / {np.quantile(embedding, 0.9):.2f} | "
+              + " | ".join(f"{m:.1f}" for m in mape) + f" | {np.mean(embedding > bar):.2f} |")
 
 
 if __name__ == "__main__":
