@@ -14,7 +14,9 @@ the models' recipes say (``benchmarks/trust_sets.sh`` builds the shipped model's
 
 Predictions are kept as ``OUT/<column>/<set>/predictions.csv`` and reused by a rerun (delete
 one to redo it); ``--by-form`` adds one row per growth form of each set (for an imported mesh,
-its file name's first word: ``table_100.ply`` is a table).
+its file name's first word: ``table_100.ply`` is a table). ``--pool NAME=SET,SET…`` adds a row of
+those sets' corals together (by their row names), e.g. one form over every capture:
+``--pool procedural=test1250,test_ring8,test_section80 --by-form``.
 """
 
 from __future__ import annotations
@@ -73,6 +75,8 @@ def main() -> None:
     parser.add_argument("--by-form", action="store_true", help="one more row per growth form of each set")
     parser.add_argument("--width", action="store_true",
                         help="also the median half-width of the intervals, 1.645σ/μ in % (how wide a coverage costs)")
+    parser.add_argument("--pool", nargs="*", default=[], metavar="NAME=SET,SET",
+                        help="one more row for these sets' corals together (named as their rows are)")
     args = parser.parse_args()
 
     columns: list[tuple[str, object]] = []
@@ -107,6 +111,14 @@ def main() -> None:
                 path.parent.mkdir(parents=True, exist_ok=True)
                 write_predictions(path, rows)
             results.setdefault(name, {})[label] = _rows(path)
+
+    for item in args.pool:
+        name, _, members = item.partition("=")
+        missing = [m for m in members.split(",") if m not in results]
+        if not name or not members or missing:
+            parser.error(f"--pool {item}: give NAME=SET,SET with sets among {', '.join(results)}"
+                         + (f" ({', '.join(missing)} is not)" if missing and members else ""))
+        results[name] = {label: [r for m in members.split(",") for r in results[m][label]] for label, _ in columns}
 
     width = " · ±1.645σ/μ" if args.width else ""
     header = "| set | n | " + " | ".join(f"{label} volume MAPE (median) · cov90{width} | "
