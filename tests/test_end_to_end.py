@@ -94,14 +94,15 @@ def test_pipeline_end_to_end(small_dataset, tmp_path, capsys):
     calibrated = tmp_path / "calibrated.pt"
     assert main(["calibrate", "--fit", str(small_dataset), "--reference", str(small_dataset), "--reference-split", "all",
                  "--checkpoint", str(result.weights), "--out", str(calibrated)]) == 0
-    assert "coverage" in capsys.readouterr().out
+    assert "unfamiliar_shape" in capsys.readouterr().out
     widened = load_model(calibrated)
+    assert widened.novelty.shape_alarm is None  # 6 calibration corals: too few for the shape alarm
     assert widened.novelty is not None and widened.novelty.fitted_on["sources"]["dataset"]["n"] == len(SPLITS)
     assert widened.novelty.embedding is not None and len(widened.novelty.embedding.points) == len(SPLITS)
     assert main(["predict", str(scene), "--checkpoint", str(calibrated), "--json"]) == 0
     answer = json.loads(capsys.readouterr().out)
     assert answer["novelty"]["views"] == 8 and answer["novelty"]["descriptor_distance"] >= 0
-    assert answer["novelty"]["embedding_distance"] >= 0
+    assert answer["novelty"]["embedding_distance"] >= 0 and answer["novelty"]["unfamiliar_shape"] is False
     assert main(["evaluate", "--dataset", str(small_dataset), "--checkpoint", str(calibrated),
                  "--out", str(tmp_path / "eval_widened")]) == 0
     assert "novelty" in (tmp_path / "eval_widened" / "predictions.csv").read_text().splitlines()[0]

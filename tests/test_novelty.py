@@ -13,7 +13,8 @@ from coralmeter.inference import LoadedModel, export_weights, load_model, predic
 from coralmeter.models.descriptors import model_descriptors
 from coralmeter.models.regressor import build_regressor
 from coralmeter.models.settings import ModelSettings
-from coralmeter.novelty import FEATURES, CalibrationRow, EmbeddingReference, Novelty, coverage, fit_widening, one_sidedness
+from coralmeter.novelty import (FEATURES, CalibrationRow, EmbeddingReference, Novelty, coverage, fit_shape_alarm, fit_widening,
+                                one_sidedness)
 from coralmeter.recipe import InputRecipe
 from coralmeter.trust import novelty_warnings
 
@@ -235,3 +236,47 @@ def test_sigma_widens_with_the_network_embedding_of_an_unlike_cloud():
     (unfamiliar,) = [w for w in novelty_warnings(predict_cloud(model, _cloud(seed=99, stretch=0.05)))
                      if w["code"] == "unfamiliar"]
     assert "what the network makes of it" in unfamiliar["message"]
+
+
+def _alarm_row(views=0.0, one_sided=0.0, forced=0.0, embedding=0.0) -> CalibrationRow:
+    return CalibrationRow(source="val", truth={"volume": 1.0, "surface_area": 1.0}, mean={"volume": 1.0, "surface_area": 1.0},
+                          network_std={"volume": 0.1, "surface_area": 0.1},
+                          features=np.array([0.0, views, one_sided, forced, embedding]))
+
+
+def test_the_shape_alarm_is_the_95th_percentile_of_corals_captured_like_the_training_scenes():
+    alike = [_alarm_row(embedding=e) for e in np.linspace(0.0, 1.0, 101)]
+    # corals of other captures lie far in embedding for their capture's sake: they do not move the alarm
+    others = [_alarm_row(views=0.7, embedding=5.0)] * 30 + [_alarm_row(one_sided=0.9, embedding=5.0)] * 30 \
+        + [_alarm_row(forced=1.0, embedding=9.0)] * 30
+    assert fit_shape_alarm(alike + others) == pytest.approx(0.95)
+    assert fit_shape_alarm(alike[:19] + others) is None  # too few captured alike
+    novelty = Novelty.from_reference(_reference(), trained_views=30)
+    assert not novelty.unfamiliar_shape(np.array([0.0, 0.0, 0.0, 0.0, 3.0]))  # not fitted: never raised
+    novelty.shape_alarm = 0.95
+    assert novelty.unfamiliar_shape(np.array([0.0, 0.0, 0.05, 0.0, 1.2]))
+    assert not novelty.unfamiliar_shape(np.array([0.0, 0.0, 0.0, 0.0, 0.9]))
+    for other in ([0.0, 0.7, 0.0, 0.0, 3.0], [0.0, 0.0, 0.9, 0.0, 3.0], [0.0, 0.0, 0.0, 1.0, 3.0]):
+        assert not novelty.unfamiliar_shape(np.array(other)), other  # another capture: the distance tells the capture
+    assert not novelty.unfamiliar_shape(np.array([0.0, 0.0, 0.0, 0.0]))  # a widening without the embedding
+    assert Novelty.from_dict(novelty.to_dict()).shape_alarm == pytest.approx(0.95)
+    earlier = novelty.to_dict()
+    del earlier["shape_alarm"]
+    assert Novelty.from_dict(earlier).shape_alarm is None
+
+
+def test_predict_warns_of_an_unfamiliar_shape_past_the_alarm_only():
+    model = _widened(_model())
+    references = [predict_cloud(model, _cloud(seed), calibrated=False).embedding for seed in range(12)]
+    model.novelty.embedding = EmbeddingReference.from_embeddings(np.stack(references))
+    unlike = _cloud(seed=99, stretch=0.05)
+    distance = predict_cloud(model, unlike).novelty["embedding_distance"]
+    model.novelty.shape_alarm = distance - 1.0 + 0.01
+    quiet = predict_cloud(model, unlike)
+    assert quiet.novelty["unfamiliar_shape"] is False
+    assert "unfamiliar_shape" not in [w["code"] for w in novelty_warnings(quiet)]
+    model.novelty.shape_alarm = distance - 1.0 - 0.01
+    raised = predict_cloud(model, unlike)
+    assert raised.novelty["unfamiliar_shape"] is True and raised.volume_std == quiet.volume_std  # σ untouched
+    (shape,) = [w for w in novelty_warnings(raised) if w["code"] == "unfamiliar_shape"]
+    assert f"({distance:.2f}× their spacing)" in shape["message"] and "never learnt" in shape["message"]

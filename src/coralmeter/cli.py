@@ -238,7 +238,8 @@ def filter_corals(run: Path, dataset: Path, out: Path, share: float = 0.03,
 
 
 def calibrate(fit: list[Path], reference: Path, out: Path, checkpoint: Optional[Path] = None,
-              reference_split: Literal[SPLITS + ("all",)] = "train", fit_split: Literal[SPLITS + ("all",)] = "all") -> None:
+              reference_split: Literal[SPLITS + ("all",)] = "train", fit_split: Literal[SPLITS + ("all",)] = "all",
+              keep_widening: bool = False) -> None:
     """Fit how σ widens for inputs unlike the training set; write the calibrated model.
 
     Args:
@@ -250,15 +251,18 @@ def calibrate(fit: list[Path], reference: Path, out: Path, checkpoint: Optional[
         checkpoint: the model to calibrate (default: the shipped model).
         reference_split: which corals of the reference dataset.
         fit_split: which corals of each calibration dataset.
+        keep_widening: keep the model's fitted σ widening and its descriptor reference as they are;
+            add only the embedding reference and fit the unfamiliar-shape alarm (σ is unchanged).
     """
     from coralmeter.evaluate.calibrate import calibrate as run_calibration
 
-    report = run_calibration(checkpoint, reference, fit, out, reference_split=reference_split, fit_split=fit_split)
-    print(f"{'source':24s} {'n':>4s}  volume 90% coverage  area 90% coverage")
+    report = run_calibration(checkpoint, reference, fit, out, reference_split=reference_split, fit_split=fit_split,
+                             keep_widening=keep_widening)
+    print(f"{'source':24s} {'n':>4s}  volume 90% coverage  area 90% coverage  unfamiliar_shape")
     for source, entry in report.items():
         v, a = entry["volume"], entry["surface_area"]
         print(f"{source:24s} {entry['n']:4d}  {v['coverage_before']:.2f} → {v['coverage_after']:.2f}"
-              f"          {a['coverage_before']:.2f} → {a['coverage_after']:.2f}")
+              f"          {a['coverage_before']:.2f} → {a['coverage_after']:.2f}        {entry['unfamiliar_shape']:.2f}")
     print(f"written to {out}")
 
 

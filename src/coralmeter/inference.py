@@ -283,7 +283,8 @@ def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: 
         novelty = {"descriptor_distance": None if standard is None else model.novelty.descriptor_distance(standard),
                    "embedding_distance": model.novelty.embedding_distance(embedding),
                    "views": views, "one_sided": one_sided, "extractor_forced": forced, "widening": widening,
-                   "beyond_calibration": model.novelty.beyond_calibration(features)}
+                   "beyond_calibration": model.novelty.beyond_calibration(features),
+                   "unfamiliar_shape": model.novelty.unfamiliar_shape(features), "shape_alarm": model.novelty.shape_alarm}
     return Prediction(n_points=len(cloud), descriptors_out_of_range=outside,
                       n_descriptors=0 if descriptors is None else int(descriptors.shape[-1]), novelty=novelty,
                       network_std=network_std, embedding=embedding, **values)

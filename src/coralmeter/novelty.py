@@ -35,6 +35,13 @@ The fit knows how errors grow only as far as its calibration corals reach: each 
 taken at most at its largest value among them (:attr:`Novelty.feature_max`), so σ stops
 widening there instead of growing without bound, and an input beyond that range is named
 (:meth:`Novelty.beyond_calibration`, the ``beyond_calibration`` warning of ``predict``).
+
+The embedding distance also raises a warning of its own where the widening cannot help. A
+colony captured as the training scenes were (no fewer views, not one-sided, the training
+extractor) whose embedding lies farther from the training corals' than 95 % of the
+calibration corals captured so (:attr:`Novelty.shape_alarm`) is called an unfamiliar shape
+(:meth:`Novelty.unfamiliar_shape`, the ``unfamiliar_shape`` warning). Among such colonies the
+distance tells shape; after another capture it mostly tells the capture, so it says nothing there.
 """
 
 from __future__ import annotations
@@ -62,6 +69,12 @@ STANDARD_CLIP = 10.0
 """Standardised descriptors are clipped to ± this many training σ before distances are taken."""
 WIDENED_WARNING = 1.5
 """σ widened by more than this factor raises the ``unfamiliar`` warning."""
+SHAPE_ALARM_QUANTILE = 0.95
+"""Share of the calibration corals captured like the training scenes below :attr:`Novelty.shape_alarm`."""
+ALIKE_ONE_SIDED = 0.1
+"""A capture more one-sided than the training scenes by more than this is not captured like them."""
+SHAPE_ALARM_MIN_CORALS = 20
+"""Fewer calibration corals captured like the training scenes than this: no shape alarm."""
 
 
 def _typical_distance(points: np.ndarray) -> float:
@@ -143,6 +156,8 @@ class Novelty:
         feature_max: per :data:`FEATURES`, the largest value among the calibration corals: the
             widening is not extrapolated past it (None: not recorded, the features are not capped).
         embedding: the training corals' embeddings (None: the ``embedding`` feature is 0).
+        shape_alarm: the ``embedding`` feature above which an input captured like the training
+            scenes is an unfamiliar shape (None: not fitted, never raised).
     """
 
     reference: np.ndarray
@@ -154,6 +169,7 @@ class Novelty:
     fitted_on: dict[str, Any] = field(default_factory=dict)
     feature_max: list[float] | None = None
     embedding: EmbeddingReference | None = None
+    shape_alarm: float | None = None
 
     def __post_init__(self) -> None:
         self.reference = np.asarray(self.reference, dtype=np.float32)
@@ -198,6 +214,11 @@ class Novelty:
             features = np.minimum(features, _per_feature(self.feature_max))
         return float(math.sqrt((self.scale[target] * network_relative) ** 2 + float(np.sum((weights * features) ** 2))))
 
+    def unfamiliar_shape(self, features: np.ndarray) -> bool:
+        """Whether an input captured like the training scenes lies beyond :attr:`shape_alarm` in embedding."""
+        return self.shape_alarm is not None and captured_alike(features) and \
+            float(_per_feature(features)[FEATURES.index("embedding")]) > self.shape_alarm
+
     def beyond_calibration(self, features: np.ndarray) -> list[str]:
         """The :data:`FEATURES` of an input that lie past the calibration corals' range while
         some target's σ widens with them: there σ is a lower bound of what the error may be."""
@@ -213,7 +234,8 @@ class Novelty:
                 "trained_one_sided": self.trained_one_sided, "scale": dict(self.scale),
                 "weights": {t: list(map(float, w)) for t, w in self.weights.items()}, "fitted_on": dict(self.fitted_on),
                 "feature_max": None if self.feature_max is None else list(map(float, self.feature_max)),
-                "embedding": None if self.embedding is None else self.embedding.to_dict()}
+                "embedding": None if self.embedding is None else self.embedding.to_dict(),
+                "shape_alarm": self.shape_alarm}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Novelty | None:
@@ -228,13 +250,30 @@ class Novelty:
                    weights={t: [float(x) for x in w] for t, w in data["weights"].items()},
                    fitted_on=dict(data.get("fitted_on", {})),
                    feature_max=None if data.get("feature_max") is None else [float(x) for x in data["feature_max"]],
-                embedding=None if embedding is None else EmbeddingReference.from_dict(embedding))
+                   embedding=None if embedding is None else EmbeddingReference.from_dict(embedding),
+                   shape_alarm=None if data.get("shape_alarm") is None else float(data["shape_alarm"]))
 
 
 def _per_feature(values: Sequence[float] | np.ndarray) -> np.ndarray:
     """One value per :data:`FEATURES`: a widening fitted with fewer features weighs the later ones 0."""
     values = np.asarray(values, dtype=float)
     return np.concatenate([values, np.zeros(len(FEATURES) - len(values))]) if len(values) < len(FEATURES) else values
+
+
+def captured_alike(features: np.ndarray) -> bool:
+    """Whether an input's capture is like the training scenes': no fewer views, not more one-sided, not forced."""
+    features = _per_feature(features)
+    return bool(features[FEATURES.index("views")] == 0 and features[FEATURES.index("one_sided")] <= ALIKE_ONE_SIDED
+                and features[FEATURES.index("extractor_forced")] == 0)
+
+
+def fit_shape_alarm(rows: Sequence[CalibrationRow]) -> float | None:
+    """The :data:`SHAPE_ALARM_QUANTILE` quantile of the embedding feature among calibration corals captured like
+    the training scenes (None with fewer than :data:`SHAPE_ALARM_MIN_CORALS` of them, or no embedding reference)."""
+    alike = [float(_per_feature(r.features)[FEATURES.index("embedding")]) for r in rows if captured_alike(r.features)]
+    if len(alike) < SHAPE_ALARM_MIN_CORALS:
+        return None
+    return float(np.quantile(alike, SHAPE_ALARM_QUANTILE))
 
 
 def one_sidedness(positions: np.ndarray, centre: np.ndarray) -> float:

@@ -14,6 +14,7 @@ Each warning is ``{"code": ..., "message": ...}`` with a stable short code:
 | ``out_of_range`` | descriptors of the capture lie beyond the training set's range (clamped at ±5σ) |
 | ``unfamiliar`` | the input is far from the training corals (descriptors, views), so σ was widened more than ×1.5 |
 | ``beyond_calibration`` | the input lies farther from the training corals than any calibration coral did: σ widened only as far as calibrated, and may be too small |
+| ``unfamiliar_shape`` | captured like the training scenes, yet what the network makes of the colony lies farther from its training corals than 95 % of the calibration corals captured so: μ and σ may both be wrong |
 | ``sigma_uncalibrated`` | the checkpoint's σ was never calibrated |
 | ``scale_unknown`` | no length was given: the answer is in normalised units |
 | ``scale_conflict`` | ``--max-dimension`` and the scene's own scale disagree by more than 2 %: the numbers use ``--max-dimension`` |
@@ -119,6 +120,12 @@ def novelty_warnings(prediction: Prediction) -> list[WarningEntry]:
     if not novelty:
         return []
     found = []
+    if novelty.get("unfamiliar_shape"):
+        found.append(warning("unfamiliar_shape",
+                             f"what the network makes of this colony lies farther from its training corals "
+                             f"({novelty['embedding_distance']:.2f}× their spacing) than it does for 95 % of held-out "
+                             f"colonies captured alike ({1 + novelty['shape_alarm']:.2f}×): its shape may be one the "
+                             "model never learnt, and the numbers and their σ may both be wrong; check it another way"))
     beyond = novelty.get("beyond_calibration") or []
     if beyond:
         found.append(warning("beyond_calibration",

@@ -23,7 +23,8 @@ from coralmeter.inputs import TARGETS
 from coralmeter.io.dataset import Dataset
 from coralmeter.io.scene import load_scene
 from coralmeter.models.descriptors import DescriptorCache, model_descriptors
-from coralmeter.novelty import K_NEIGHBOURS, CalibrationRow, EmbeddingReference, Novelty, coverage, fit_widening
+from coralmeter.novelty import (K_NEIGHBOURS, CalibrationRow, EmbeddingReference, Novelty, coverage, fit_shape_alarm,
+                                fit_widening)
 
 log = logging.getLogger(__name__)
 
@@ -110,20 +111,26 @@ def calibration_rows(model: LoadedModel, novelty: Novelty, dataset_root: str | P
     return rows
 
 
-def fit_novelty(novelty: Novelty, rows: Sequence[CalibrationRow], before: dict[str, float]) -> dict[str, Any]:
-    """Fit the widening of every target into ``novelty``; return coverage per source before and after.
+def fit_novelty(novelty: Novelty, rows: Sequence[CalibrationRow], before: dict[str, float],
+                keep_widening: bool = False) -> dict[str, Any]:
+    """Fit the widening of every target (and the shape alarm) into ``novelty``; return coverage per source before
+    and after, and the share of each source's corals called an unfamiliar shape.
 
     Args:
         before: the model's σ calibration factors until now (for the "before" coverage).
+        keep_widening: fit only the shape alarm; keep the widening ``novelty`` has.
     """
-    for target in TARGETS:
-        c, w, _ = fit_widening(rows, target)
-        novelty.scale[target], novelty.weights[target] = c, w
-    novelty.feature_max = np.stack([r.features for r in rows]).max(axis=0).tolist()
+    if not keep_widening:
+        for target in TARGETS:
+            c, w, _ = fit_widening(rows, target)
+            novelty.scale[target], novelty.weights[target] = c, w
+        novelty.feature_max = np.stack([r.features for r in rows]).max(axis=0).tolist()
+    novelty.shape_alarm = None if novelty.embedding is None else fit_shape_alarm(rows)
     report: dict[str, Any] = {}
     for source in dict.fromkeys(r.source for r in rows):
         part = [r for r in rows if r.source == source]
-        report[source] = {"n": len(part), **{
+        report[source] = {"n": len(part), "unfamiliar_shape": float(np.mean([novelty.unfamiliar_shape(r.features)
+                                                                             for r in part])), **{
             target: {"coverage_before": coverage(part, target, None, before[target]),
                      "coverage_after": coverage(part, target, novelty),
                      "mape": 100 * float(np.mean([abs(r.mean[target] - r.truth[target]) / r.truth[target] for r in part])),
@@ -133,7 +140,8 @@ def fit_novelty(novelty: Novelty, rows: Sequence[CalibrationRow], before: dict[s
 
 
 def calibrate(checkpoint: str | Path | None, reference: str | Path, fit: Sequence[str | Path], out: str | Path,
-              reference_split: str = "train", fit_split: str = "all", progress: bool = True) -> dict[str, Any]:
+              reference_split: str = "train", fit_split: str = "all", progress: bool = True,
+              keep_widening: bool = False) -> dict[str, Any]:
     """Fit the σ widening of a model and write the widened model to ``out``.
 
     Args:
@@ -144,6 +152,9 @@ def calibrate(checkpoint: str | Path | None, reference: str | Path, fit: Sequenc
         out: the model file to write (``.pt``).
         reference_split: which of the reference dataset's corals.
         fit_split: which corals of each calibration dataset.
+        keep_widening: keep the model's fitted widening (scale, weights, their caps and its descriptor
+            reference) and only add the embedding reference of ``reference`` and the shape alarm fitted
+            on ``fit``: σ stays as it was, the ``unfamiliar_shape`` warning becomes possible.
 
     Returns:
         Per calibration source: corals, and per target the 90 % coverage before and after, MAPE
@@ -155,15 +166,26 @@ def calibrate(checkpoint: str | Path | None, reference: str | Path, fit: Sequenc
     if not fit:
         raise CoralmeterError("give at least one calibration dataset (--fit DIR ...), held out from training")
     model = load_model(checkpoint)
-    novelty = reference_set(model, reference, reference_split, progress=progress)
+    if keep_widening and model.novelty is None:
+        raise CoralmeterError(f"{model.source} has no σ widening to keep: calibrate it without --keep-widening")
+    fresh = reference_set(model, reference, reference_split, progress=progress)
+    novelty = fresh
+    if keep_widening:
+        novelty = model.novelty
+        novelty.embedding = fresh.embedding
     rows: list[CalibrationRow] = []
     for entry in fit:
         root, extractor = split_fit_entry(entry)
         rows += calibration_rows(model, novelty, root, fit_split, progress=progress, extractor=extractor)
-    report = fit_novelty(novelty, rows, model.calibration)
-    novelty.fitted_on = {"reference": f"{reference} ({reference_split}, {len(novelty.reference)} corals)",
-                         "sources": report}
+    report = fit_novelty(novelty, rows, model.calibration, keep_widening=keep_widening)
+    described = f"{reference} ({reference_split}, {len(fresh.reference)} corals)"
+    if keep_widening:
+        novelty.fitted_on = {**novelty.fitted_on, "embedding_reference": described, "shape_alarm_sources": report}
+    else:
+        novelty.fitted_on = {"reference": described, "sources": report}
     model.novelty = novelty
-    model.calibration, model.calibrated = dict(novelty.scale), True
+    if not keep_widening:
+        model.calibration = dict(novelty.scale)
+    model.calibrated = True
     export_weights(model, out)
     return report
