@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from coralmeter.errors import CoralmeterError
-from coralmeter.evaluate.calibrate import fit_novelty
+from coralmeter.evaluate.calibrate import calibrate, fit_novelty
 from coralmeter.extract.base import PointCloud
 from coralmeter.inference import LoadedModel, export_weights, load_model, predict_cloud, standardised_descriptors
 from coralmeter.models.descriptors import model_descriptors
@@ -280,3 +280,23 @@ def test_predict_warns_of_an_unfamiliar_shape_past_the_alarm_only():
     assert raised.novelty["unfamiliar_shape"] is True and raised.volume_std == quiet.volume_std  # σ untouched
     (shape,) = [w for w in novelty_warnings(raised) if w["code"] == "unfamiliar_shape"]
     assert f"({distance:.2f}× their spacing)" in shape["message"] and "never learnt" in shape["message"]
+
+
+def test_keeping_the_widening_fits_only_the_shape_alarm(tmp_path):
+    novelty = Novelty.from_reference(_reference(), trained_views=30)
+    novelty.scale = {"volume": 0.6, "surface_area": 0.8}
+    novelty.weights = {"volume": [0.3, 0.2, 0.5, 0.6], "surface_area": [0.1, 0.4, 0.5, 0.7]}  # an earlier version's four
+    novelty.feature_max = [1.0, 1.0, 1.0, 1.0]
+    novelty.embedding = EmbeddingReference.from_embeddings(np.random.default_rng(0).normal(size=(20, 8)))
+    rows = [_alarm_row(embedding=e) for e in np.linspace(0.0, 1.0, 41)]
+    report = fit_novelty(novelty, rows, {"volume": 0.6, "surface_area": 0.8}, keep_widening=True)
+    assert novelty.scale == {"volume": 0.6, "surface_area": 0.8} and novelty.feature_max == [1.0, 1.0, 1.0, 1.0]
+    assert novelty.weights["volume"] == [0.3, 0.2, 0.5, 0.6]
+    assert novelty.shape_alarm == pytest.approx(0.95)
+    assert report["val"]["unfamiliar_shape"] == pytest.approx(2 / 41)
+    assert report["val"]["volume"]["coverage_before"] == report["val"]["volume"]["coverage_after"]
+
+    export_weights(_model(), tmp_path / "plain.pt")
+    with pytest.raises(CoralmeterError, match="no σ widening to keep"):
+        calibrate(tmp_path / "plain.pt", tmp_path, [tmp_path], tmp_path / "out.pt", keep_widening=True)
+    assert not (tmp_path / "out.pt").exists()
