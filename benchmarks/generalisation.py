@@ -75,6 +75,8 @@ def main() -> None:
     parser.add_argument("--by-form", action="store_true", help="one more row per growth form of each set")
     parser.add_argument("--width", action="store_true",
                         help="also the median half-width of the intervals, 1.645σ/μ in % (how wide a coverage costs)")
+    parser.add_argument("--warning", nargs="*", default=[], metavar="CODE",
+                        help="also the share of corals given each of these warnings, per model")
     parser.add_argument("--pool", nargs="*", default=[], metavar="NAME=SET,SET",
                         help="one more row for these sets' corals together (named as their rows are)")
     args = parser.parse_args()
@@ -122,9 +124,10 @@ def main() -> None:
 
     width = " · ±1.645σ/μ" if args.width else ""
     header = "| set | n | " + " | ".join(f"{label} volume MAPE (median) · cov90{width} | "
-                                         f"{label} area MAPE (median) · cov90{width}" for label, _ in columns) + " |"
+                                         f"{label} area MAPE (median) · cov90{width}" for label, _ in columns)
+    header += "".join(f" | {label} {code}" for label, _ in columns for code in args.warning) + " |"
     print(header)
-    print("|" + "---|" * (2 + 2 * len(columns)))
+    print("|" + "---|" * (2 + (2 + len(args.warning)) * len(columns)))
     for name, by_column in results.items():
         groups = {name: None}
         if args.by_form:
@@ -140,6 +143,10 @@ def main() -> None:
                     cov = "–" if covered is None else f"{covered:.2f}"
                     wide = f" · ±{width:.0f} %" if args.width and width is not None else ""
                     cells.append(f"{mape:.1f} ({median:.1f}) · {cov}{wide}")
+            for label, _ in columns:
+                rows = [r for r in by_column[label] if form is None or _form(r) == form]
+                cells += [f"{np.mean([code in (r.get('warnings') or '').split() for r in rows]):.2f}"
+                          for code in args.warning]
             print(f"| {row_name} | {n} | " + " | ".join(cells) + " |")
 
 
