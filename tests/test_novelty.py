@@ -300,3 +300,10 @@ def test_keeping_the_widening_fits_only_the_shape_alarm(tmp_path):
     with pytest.raises(CoralmeterError, match="no σ widening to keep"):
         calibrate(tmp_path / "plain.pt", tmp_path, [tmp_path], tmp_path / "out.pt", keep_widening=True)
     assert not (tmp_path / "out.pt").exists()
+
+
+def test_the_shipped_model_carries_the_shape_alarm_beside_its_widening():
+    shipped = load_model(None)
+    assert shipped.novelty is not None and shipped.novelty.embedding is not None
+    assert 0.0 < shipped.novelty.shape_alarm < 1.0
+    assert all(w == 0.0 for w in np.asarray(shipped.novelty.weights["volume"])[len(FEATURES[:4]):])  # σ as fitted in 0.8.0
