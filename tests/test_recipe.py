@@ -107,8 +107,9 @@ def test_the_shipped_model_measures_a_small_scene_and_says_how_it_differs(blob_s
     codes = [w["code"] for w in result.warnings]
     # a 64x48 blob: its size differs from every training capture's; its 8 views do not (the
     # shipped model trained on rings of 8), so they neither differ nor widen σ; its shape lies
-    # far from every training coral's, which widens σ beyond ×1.5
-    assert codes == ["few_views", "capture_differs", "out_of_range", "unfamiliar"]
+    # far from every training coral's, which widens σ beyond ×1.5, and what the network makes of
+    # it lies beyond the shape alarm
+    assert codes == ["few_views", "capture_differs", "out_of_range", "unfamiliar", "unfamiliar_shape"]
     assert result.novelty["views"] == 8 and result.novelty["descriptor_distance"] > 3
     assert "8 views: fewer than 12" in result.warnings[0]["message"]
     assert "render.width: model 512, input 64" in result.warnings[1]["message"]
