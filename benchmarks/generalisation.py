@@ -134,19 +134,18 @@ def main() -> None:
             forms = sorted({_form(r) for r in next(iter(by_column.values()))})
             groups.update({f"{name} · {form}": form for form in forms})
         for row_name, form in groups.items():
-            cells, n = [], 0
-            for label, _ in columns:
-                rows = [r for r in by_column[label] if form is None or _form(r) == form]
-                n = len(rows)
+            chosen = {label: [r for r in by_column[label] if form is None or _form(r) == form] for label, _ in columns}
+            cells = []
+            for rows in chosen.values():
                 for target in TARGETS:
                     mape, median, covered, width = _summary(rows, target)
                     cov = "–" if covered is None else f"{covered:.2f}"
                     wide = f" · ±{width:.0f} %" if args.width and width is not None else ""
                     cells.append(f"{mape:.1f} ({median:.1f}) · {cov}{wide}")
-            for label, _ in columns:
-                rows = [r for r in by_column[label] if form is None or _form(r) == form]
+            for rows in chosen.values():
                 cells += [f"{np.mean([code in (r.get('warnings') or '').split() for r in rows]):.2f}"
                           for code in args.warning]
+            n = len(next(reversed(chosen.values())))
             print(f"| {row_name} | {n} | " + " | ".join(cells) + " |")
 
 
