@@ -1,5 +1,6 @@
 """generate → render → extract → train → evaluate → predict, shrunk to run in a minute on CPU."""
 
+import csv
 import dataclasses
 import json
 import shutil
@@ -105,7 +106,10 @@ def test_pipeline_end_to_end(small_dataset, tmp_path, capsys):
     assert answer["novelty"]["embedding_distance"] >= 0 and answer["novelty"]["unfamiliar_shape"] is False
     assert main(["evaluate", "--dataset", str(small_dataset), "--checkpoint", str(calibrated),
                  "--out", str(tmp_path / "eval_widened")]) == 0
-    assert "novelty" in (tmp_path / "eval_widened" / "predictions.csv").read_text().splitlines()[0]
+    with open(tmp_path / "eval_widened" / "predictions.csv", newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    assert len(rows) == SPLITS.count("test")
+    assert all(float(row["novelty"]) >= 0 and float(row["shape_novelty"]) >= 0 for row in rows)
     assert main(["calibrate", "--fit", str(small_dataset), "--reference", str(small_dataset),
                  "--checkpoint", str(result.weights), "--out", str(tmp_path / "few.pt")]) == 2
     assert "reference set needs more than" in capsys.readouterr().err

@@ -10,11 +10,12 @@ from coralmeter.errors import CoralmeterError
 from coralmeter.evaluate.calibrate import calibrate, fit_novelty
 from coralmeter.extract.base import PointCloud
 from coralmeter.inference import LoadedModel, export_weights, load_model, predict_cloud, standardised_descriptors
+from coralmeter.inputs import Z_90
 from coralmeter.models.descriptors import model_descriptors
 from coralmeter.models.regressor import build_regressor
 from coralmeter.models.settings import ModelSettings
-from coralmeter.novelty import (FEATURES, CalibrationRow, EmbeddingReference, Novelty, coverage, fit_shape_alarm, fit_widening,
-                                one_sidedness)
+from coralmeter.novelty import (FEATURES, CalibrationRow, EmbeddingReference, Novelty, coverage, fit_alarm_widening,
+                                fit_shape_alarm, fit_widening, one_sidedness)
 from coralmeter.recipe import InputRecipe
 from coralmeter.trust import novelty_warnings
 
@@ -238,9 +239,11 @@ def test_sigma_widens_with_the_network_embedding_of_an_unlike_cloud():
     assert "what the network makes of it" in unfamiliar["message"]
 
 
-def _alarm_row(views=0.0, one_sided=0.0, forced=0.0, embedding=0.0) -> CalibrationRow:
-    return CalibrationRow(source="val", truth={"volume": 1.0, "surface_area": 1.0}, mean={"volume": 1.0, "surface_area": 1.0},
-                          network_std={"volume": 0.1, "surface_area": 0.1},
+def _alarm_row(views=0.0, one_sided=0.0, forced=0.0, embedding=0.0, error=0.0, source="val") -> CalibrationRow:
+    """A coral measured with μ 1, network σ 0.1 and |μ - truth| / μ = ``error`` in both targets."""
+    truth = 1.0 - error
+    return CalibrationRow(source=source, truth={"volume": truth, "surface_area": truth},
+                          mean={"volume": 1.0, "surface_area": 1.0}, network_std={"volume": 0.1, "surface_area": 0.1},
                           features=np.array([0.0, views, one_sided, forced, embedding]))
 
 
@@ -280,6 +283,11 @@ def test_predict_warns_of_an_unfamiliar_shape_past_the_alarm_only():
     assert raised.novelty["unfamiliar_shape"] is True and raised.volume_std == quiet.volume_std  # σ untouched
     (shape,) = [w for w in novelty_warnings(raised) if w["code"] == "unfamiliar_shape"]
     assert f"({distance:.2f}× their spacing)" in shape["message"] and "never learnt" in shape["message"]
+    model.novelty.alarm_widening = {"volume": 3.0, "surface_area": 2.0}
+    widened = predict_cloud(model, unlike)
+    assert widened.volume_std == pytest.approx(3.0 * quiet.volume_std)
+    assert widened.surface_area_std == pytest.approx(2.0 * quiet.surface_area_std)
+    assert widened.novelty["widening"]["volume"] == pytest.approx(3.0 * quiet.novelty["widening"]["volume"])
 
 
 def test_keeping_the_widening_fits_only_the_shape_alarm(tmp_path):
@@ -307,3 +315,48 @@ def test_the_shipped_model_carries_the_shape_alarm_beside_its_widening():
     assert shipped.novelty is not None and shipped.novelty.embedding is not None
     assert 0.0 < shipped.novelty.shape_alarm < 1.0
     assert all(w == 0.0 for w in np.asarray(shipped.novelty.weights["volume"])[len(FEATURES[:4]):])  # σ as fitted in 0.8.0
+
+
+def _alarmed_novelty() -> Novelty:
+    novelty = Novelty.from_reference(_reference(), trained_views=30)
+    novelty.scale = {"volume": 1.0, "surface_area": 1.0}
+    novelty.weights = {t: [0.0] * len(FEATURES) for t in ("volume", "surface_area")}
+    novelty.shape_alarm = 0.5
+    return novelty
+
+
+def test_the_alarm_widening_covers_90_percent_of_the_corals_beyond_the_alarm_and_no_others():
+    novelty = _alarmed_novelty()
+    # eleven corals beyond the alarm, 1.0, 1.1, … 2.0 times 1.645 σ off: ×1.9 holds 10 of them (91 %);
+    # the corals within the alarm or captured otherwise, farther off, do not count
+    beyond = [_alarm_row(embedding=0.8, error=Z_90 * 0.01 * k, source="unlike") for k in range(10, 21)]
+    within = [_alarm_row(embedding=0.2, error=0.9)] * 50 + [_alarm_row(views=0.7, embedding=3.0, error=0.9)] * 50
+    assert fit_alarm_widening(beyond + within, novelty, "volume") == pytest.approx(1.9)
+    assert fit_alarm_widening(beyond[:4] + within, novelty, "volume") is None  # too few beyond the alarm
+    close = [_alarm_row(embedding=0.8, error=0.01)] * 10
+    assert fit_alarm_widening(close, novelty, "volume") == 1.0  # never narrower
+
+    novelty.alarm_widening = {"volume": 9.0, "surface_area": 2.0}
+    plain = novelty.relative_std("volume", 0.1, np.array([0.0, 0.0, 0.0, 0.0, 0.2]))
+    assert novelty.relative_std("volume", 0.1, np.array([0.0, 0.0, 0.0, 0.0, 0.8])) == pytest.approx(9.0 * plain)
+    assert novelty.relative_std("volume", 0.1, np.array([0.0, 0.0, 0.0, 0.0, 0.8]), alarm=False) == pytest.approx(plain)
+    assert novelty.relative_std("surface_area", 0.1, np.array([0.0, 0.7, 0.0, 0.0, 3.0])) == pytest.approx(plain)  # not alike
+    assert Novelty.from_dict(novelty.to_dict()).alarm_widening == {"volume": 9.0, "surface_area": 2.0}
+    earlier = novelty.to_dict()
+    del earlier["alarm_widening"]
+    assert Novelty.from_dict(earlier).alarm_widening is None
+
+
+def test_unlike_sources_fit_the_alarm_widening_and_nothing_else():
+    novelty = _alarmed_novelty()
+    novelty.embedding = EmbeddingReference.from_embeddings(np.random.default_rng(0).normal(size=(20, 8)))
+    rows = [_alarm_row(embedding=e, error=0.05) for e in np.linspace(0.0, 1.0, 41)]
+    unlike = [_alarm_row(embedding=2.0, error=0.5, source="infinigen")] * 6
+    report = fit_novelty(novelty, rows, {"volume": 1.0, "surface_area": 1.0}, keep_widening=True, unlike=unlike)
+    assert novelty.shape_alarm == pytest.approx(0.95)  # fitted on --fit alone
+    assert novelty.scale == {"volume": 1.0, "surface_area": 1.0}
+    assert novelty.alarm_widening["volume"] > 1.0 and report["infinigen"]["unfamiliar_shape"] == 1.0
+    assert report["infinigen"]["volume"]["coverage_before"] == 0.0 and report["infinigen"]["volume"]["coverage_after"] == 1.0
+    assert report["val"]["volume"]["coverage_before"] == report["val"]["volume"]["coverage_after"] == 1.0
+    fit_novelty(novelty, rows, {"volume": 1.0, "surface_area": 1.0}, keep_widening=True)
+    assert novelty.alarm_widening is None  # without unlike sources σ does not widen with the alarm

@@ -239,7 +239,7 @@ def filter_corals(run: Path, dataset: Path, out: Path, share: float = 0.03,
 
 def calibrate(fit: list[Path], reference: Path, out: Path, checkpoint: Optional[Path] = None,
               reference_split: Literal[SPLITS + ("all",)] = "train", fit_split: Literal[SPLITS + ("all",)] = "all",
-              keep_widening: bool = False) -> None:
+              keep_widening: bool = False, unlike: Optional[list[Path]] = None) -> None:
     """Fit how σ widens for inputs unlike the training set; write the calibrated model.
 
     Args:
@@ -252,17 +252,25 @@ def calibrate(fit: list[Path], reference: Path, out: Path, checkpoint: Optional[
         reference_split: which corals of the reference dataset.
         fit_split: which corals of each calibration dataset.
         keep_widening: keep the model's fitted σ widening and its descriptor reference as they are;
-            add only the embedding reference and fit the unfamiliar-shape alarm (σ is unchanged).
+            add only the embedding reference and fit the unfamiliar-shape alarm (σ is unchanged but for
+            --unlike's widening).
+        unlike: calibration datasets of sources unlike the training corals (e.g. Infinigen corals of
+            seeds >= 10 000): their colonies and --fit's that raise unfamiliar_shape fit how much σ widens
+            when it is raised; they fit nothing else (without them σ does not widen with the alarm).
     """
     from coralmeter.evaluate.calibrate import calibrate as run_calibration
+    from coralmeter.inference import load_model
 
     report = run_calibration(checkpoint, reference, fit, out, reference_split=reference_split, fit_split=fit_split,
-                             keep_widening=keep_widening)
+                             keep_widening=keep_widening, unlike=unlike or [])
     print(f"{'source':24s} {'n':>4s}  volume 90% coverage  area 90% coverage  unfamiliar_shape")
     for source, entry in report.items():
         v, a = entry["volume"], entry["surface_area"]
         print(f"{source:24s} {entry['n']:4d}  {v['coverage_before']:.2f} → {v['coverage_after']:.2f}"
               f"          {a['coverage_before']:.2f} → {a['coverage_after']:.2f}        {entry['unfamiliar_shape']:.2f}")
+    widening = load_model(out).novelty.alarm_widening
+    if widening:
+        print(f"σ of an unfamiliar shape widened ×{widening['volume']:.2f} (volume), ×{widening['surface_area']:.2f} (area)")
     print(f"written to {out}")
 
 

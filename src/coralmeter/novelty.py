@@ -42,6 +42,9 @@ extractor) whose embedding lies farther from the training corals' than 95 % of t
 calibration corals captured so (:attr:`Novelty.shape_alarm`) is called an unfamiliar shape
 (:meth:`Novelty.unfamiliar_shape`, the ``unfamiliar_shape`` warning). Among such colonies the
 distance tells shape; after another capture it mostly tells the capture, so it says nothing there.
+Where calibration corals of sources unlike the training set were given, σ of an input with that
+warning is also multiplied by :attr:`Novelty.alarm_widening` (:func:`fit_alarm_widening`): a
+widening for the few colonies the alarm picks out, which leaves every other colony's σ alone.
 """
 
 from __future__ import annotations
@@ -75,6 +78,8 @@ ALIKE_ONE_SIDED = 0.1
 """A capture more one-sided than the training scenes by more than this is not captured like them."""
 SHAPE_ALARM_MIN_CORALS = 20
 """Fewer calibration corals captured like the training scenes than this: no shape alarm."""
+ALARM_WIDENING_MIN_CORALS = 5
+"""Fewer calibration corals beyond the shape alarm than this: σ is not widened by the alarm."""
 
 
 def _typical_distance(points: np.ndarray) -> float:
@@ -158,6 +163,8 @@ class Novelty:
         embedding: the training corals' embeddings (None: the ``embedding`` feature is 0).
         shape_alarm: the ``embedding`` feature above which an input captured like the training
             scenes is an unfamiliar shape (None: not fitted, never raised).
+        alarm_widening: per target, the factor on σ of an input that is an unfamiliar shape
+            (None: not fitted, σ is not widened by the alarm).
     """
 
     reference: np.ndarray
@@ -170,6 +177,7 @@ class Novelty:
     feature_max: list[float] | None = None
     embedding: EmbeddingReference | None = None
     shape_alarm: float | None = None
+    alarm_widening: dict[str, float] | None = None
 
     def __post_init__(self) -> None:
         self.reference = np.asarray(self.reference, dtype=np.float32)
@@ -206,13 +214,17 @@ class Novelty:
         unlike = 0.0 if seen is None else max(0.0, seen - 1.0)
         return np.array([distance, few, sided, float(bool(forced)), unlike])
 
-    def relative_std(self, target: str, network_relative: float, features: np.ndarray) -> float:
-        """The widened relative σ (σ / μ) of one target (features capped at :attr:`feature_max`)."""
+    def relative_std(self, target: str, network_relative: float, features: np.ndarray, alarm: bool = True) -> float:
+        """The widened relative σ (σ / μ) of one target (features capped at :attr:`feature_max`; times
+        :attr:`alarm_widening` for an unfamiliar shape unless ``alarm`` is False)."""
         weights = _per_feature(self.weights[target])
-        features = _per_feature(features)
+        capped = _per_feature(features)
         if self.feature_max is not None:
-            features = np.minimum(features, _per_feature(self.feature_max))
-        return float(math.sqrt((self.scale[target] * network_relative) ** 2 + float(np.sum((weights * features) ** 2))))
+            capped = np.minimum(capped, _per_feature(self.feature_max))
+        relative = math.sqrt((self.scale[target] * network_relative) ** 2 + float(np.sum((weights * capped) ** 2)))
+        if alarm and self.alarm_widening is not None and self.unfamiliar_shape(features):
+            relative *= self.alarm_widening[target]
+        return float(relative)
 
     def unfamiliar_shape(self, features: np.ndarray) -> bool:
         """Whether an input captured like the training scenes lies beyond :attr:`shape_alarm` in embedding."""
@@ -235,7 +247,8 @@ class Novelty:
                 "weights": {t: list(map(float, w)) for t, w in self.weights.items()}, "fitted_on": dict(self.fitted_on),
                 "feature_max": None if self.feature_max is None else list(map(float, self.feature_max)),
                 "embedding": None if self.embedding is None else self.embedding.to_dict(),
-                "shape_alarm": self.shape_alarm}
+                "shape_alarm": self.shape_alarm,
+                "alarm_widening": None if self.alarm_widening is None else dict(self.alarm_widening)}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Novelty | None:
@@ -251,7 +264,9 @@ class Novelty:
                    fitted_on=dict(data.get("fitted_on", {})),
                    feature_max=None if data.get("feature_max") is None else [float(x) for x in data["feature_max"]],
                    embedding=None if embedding is None else EmbeddingReference.from_dict(embedding),
-                   shape_alarm=None if data.get("shape_alarm") is None else float(data["shape_alarm"]))
+                   shape_alarm=None if data.get("shape_alarm") is None else float(data["shape_alarm"]),
+                   alarm_widening=None if data.get("alarm_widening") is None
+                   else {t: float(v) for t, v in data["alarm_widening"].items()})
 
 
 def _per_feature(values: Sequence[float] | np.ndarray) -> np.ndarray:
@@ -274,6 +289,19 @@ def fit_shape_alarm(rows: Sequence[CalibrationRow]) -> float | None:
     if len(alike) < SHAPE_ALARM_MIN_CORALS:
         return None
     return float(np.quantile(alike, SHAPE_ALARM_QUANTILE))
+
+
+def fit_alarm_widening(rows: Sequence[CalibrationRow], novelty: Novelty, target: str) -> float | None:
+    """The factor on σ that makes μ ± 1.645σ hold 90 % (source-weighted) of the calibration corals that
+    ``novelty`` calls unfamiliar shapes, at least 1 (None with fewer than :data:`ALARM_WIDENING_MIN_CORALS`
+    of them)."""
+    alarmed = [r for r in rows if novelty.unfamiliar_shape(r.features)]
+    if len(alarmed) < ALARM_WIDENING_MIN_CORALS:
+        return None
+    z = np.array([abs(r.mean[target] - r.truth[target]) / r.mean[target]
+                  / novelty.relative_std(target, r.network_std[target] / r.mean[target], r.features, alarm=False)
+                  for r in alarmed])
+    return max(1.0, _covering_factor(z, _source_weights([r.source for r in alarmed])))
 
 
 def one_sidedness(positions: np.ndarray, centre: np.ndarray) -> float:
@@ -309,6 +337,13 @@ def _source_weights(sources: Sequence[str]) -> np.ndarray:
     return np.array([per[s] for s in sources])
 
 
+def _covering_factor(z: np.ndarray, weight: np.ndarray) -> float:
+    """The factor on σ at which μ ± 1.645σ holds 90 % (by ``weight``) of the corals whose |error| / σ is ``z``."""
+    order = np.argsort(z)
+    cumulative = np.cumsum(weight[order])
+    return float(z[order][np.searchsorted(cumulative, 0.9 * cumulative[-1])] / Z_90)
+
+
 def fit_widening(rows: Sequence[CalibrationRow], target: str) -> tuple[float, list[float], float]:
     """Fit ``c`` and ``w`` of one target by a source-weighted Gaussian likelihood of the relative
     errors, then scale both so that μ ± 1.645σ holds 90 % (source-weighted) of the truths.
@@ -337,11 +372,7 @@ def fit_widening(rows: Sequence[CalibrationRow], target: str) -> tuple[float, li
     start = np.array([0.0] + [math.log(0.05)] * features.shape[1])
     best = optimize.minimize(loss, start, method="L-BFGS-B", bounds=[(-5, 5)] + [(-12, 3)] * features.shape[1])
     theta = best.x
-    z = np.abs(error) / np.sqrt(variance(theta))
-    order = np.argsort(z)
-    cumulative = np.cumsum(weight[order])
-    factor = float(z[order][np.searchsorted(cumulative, 0.9 * cumulative[-1])] / Z_90)
-    factor = max(factor, 1e-3)
+    factor = max(_covering_factor(np.abs(error) / np.sqrt(variance(theta)), weight), 1e-3)
     c = float(np.exp(theta[0]) * factor)
     seen = np.any(features > 0, axis=0)
     w = [float(x) * factor if known else 0.0 for x, known in zip(np.exp(theta[1:]), seen)]

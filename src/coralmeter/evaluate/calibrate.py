@@ -23,8 +23,8 @@ from coralmeter.inputs import TARGETS
 from coralmeter.io.dataset import Dataset
 from coralmeter.io.scene import load_scene
 from coralmeter.models.descriptors import DescriptorCache, model_descriptors
-from coralmeter.novelty import (K_NEIGHBOURS, CalibrationRow, EmbeddingReference, Novelty, coverage, fit_shape_alarm,
-                                fit_widening)
+from coralmeter.novelty import (K_NEIGHBOURS, CalibrationRow, EmbeddingReference, Novelty, coverage, fit_alarm_widening,
+                                fit_shape_alarm, fit_widening)
 
 log = logging.getLogger(__name__)
 
@@ -112,13 +112,16 @@ def calibration_rows(model: LoadedModel, novelty: Novelty, dataset_root: str | P
 
 
 def fit_novelty(novelty: Novelty, rows: Sequence[CalibrationRow], before: dict[str, float],
-                keep_widening: bool = False) -> dict[str, Any]:
+                keep_widening: bool = False, unlike: Sequence[CalibrationRow] = ()) -> dict[str, Any]:
     """Fit the widening of every target (and the shape alarm) into ``novelty``; return coverage per source before
     and after, and the share of each source's corals called an unfamiliar shape.
 
     Args:
         before: the model's σ calibration factors until now (for the "before" coverage).
         keep_widening: fit only the shape alarm; keep the widening ``novelty`` has.
+        unlike: calibration corals of sources unlike the training set. With them, the alarm's own
+            widening is fitted on the corals of ``rows`` and ``unlike`` beyond the alarm; they fit
+            nothing else. Without them, σ is not widened by the alarm.
     """
     if not keep_widening:
         for target in TARGETS:
@@ -126,7 +129,12 @@ def fit_novelty(novelty: Novelty, rows: Sequence[CalibrationRow], before: dict[s
             novelty.scale[target], novelty.weights[target] = c, w
         novelty.feature_max = np.stack([r.features for r in rows]).max(axis=0).tolist()
     novelty.shape_alarm = None if novelty.embedding is None else fit_shape_alarm(rows)
+    novelty.alarm_widening = None
+    if unlike and novelty.shape_alarm is not None:
+        factors = {target: fit_alarm_widening([*rows, *unlike], novelty, target) for target in TARGETS}
+        novelty.alarm_widening = None if None in factors.values() else factors
     report: dict[str, Any] = {}
+    rows = [*rows, *unlike]
     for source in dict.fromkeys(r.source for r in rows):
         part = [r for r in rows if r.source == source]
         report[source] = {"n": len(part), "unfamiliar_shape": float(np.mean([novelty.unfamiliar_shape(r.features)
@@ -141,7 +149,7 @@ def fit_novelty(novelty: Novelty, rows: Sequence[CalibrationRow], before: dict[s
 
 def calibrate(checkpoint: str | Path | None, reference: str | Path, fit: Sequence[str | Path], out: str | Path,
               reference_split: str = "train", fit_split: str = "all", progress: bool = True,
-              keep_widening: bool = False) -> dict[str, Any]:
+              keep_widening: bool = False, unlike: Sequence[str | Path] = ()) -> dict[str, Any]:
     """Fit the σ widening of a model and write the widened model to ``out``.
 
     Args:
@@ -155,6 +163,9 @@ def calibrate(checkpoint: str | Path | None, reference: str | Path, fit: Sequenc
         keep_widening: keep the model's fitted widening (scale, weights, their caps and its descriptor
             reference) and only add the embedding reference of ``reference`` and the shape alarm fitted
             on ``fit``: σ stays as it was, the ``unfamiliar_shape`` warning becomes possible.
+        unlike: calibration datasets of sources unlike the training corals (``DIR@EXTRACTOR`` as in
+            ``fit``). Their corals, and those of ``fit``, beyond the shape alarm fit how much σ widens
+            when the alarm is raised; they fit nothing else.
 
     Returns:
         Per calibration source: corals, and per target the 90 % coverage before and after, MAPE
@@ -173,11 +184,15 @@ def calibrate(checkpoint: str | Path | None, reference: str | Path, fit: Sequenc
     if keep_widening:
         novelty = model.novelty
         novelty.embedding = fresh.embedding
-    rows: list[CalibrationRow] = []
-    for entry in fit:
-        root, extractor = split_fit_entry(entry)
-        rows += calibration_rows(model, novelty, root, fit_split, progress=progress, extractor=extractor)
-    report = fit_novelty(novelty, rows, model.calibration, keep_widening=keep_widening)
+    def measured(entries: Sequence[str | Path]) -> list[CalibrationRow]:
+        rows: list[CalibrationRow] = []
+        for entry in entries:
+            root, extractor = split_fit_entry(entry)
+            rows += calibration_rows(model, novelty, root, fit_split, progress=progress, extractor=extractor)
+        return rows
+
+    rows, unlike_rows = measured(fit), measured(unlike)
+    report = fit_novelty(novelty, rows, model.calibration, keep_widening=keep_widening, unlike=unlike_rows)
     described = f"{reference} ({reference_split}, {len(fresh.reference)} corals)"
     if keep_widening:
         novelty.fitted_on = {**novelty.fitted_on, "embedding_reference": described, "shape_alarm_sources": report}

@@ -22,24 +22,27 @@ from coralmeter.trust import capture_warnings, result_warnings
 log = logging.getLogger(__name__)
 
 PREDICTION_COLUMNS = (["id", "morphology"] + [f"{t}{suffix}" for t in TARGETS for suffix in ("", "_pred", "_std", "_rel_error")]
-                      + ["novelty", "warnings"])
+                      + ["novelty", "shape_novelty", "warnings"])
 """Columns of ``predictions.csv``."""
 
 
 def prediction_row(record: CoralRecord, prediction: Prediction, warnings: list[dict[str, str]] = (),
                    truth_scale: float = 1.0) -> dict[str, Any]:
     """One coral's ground truth beside its prediction, with the relative errors, the novelty (the
-    descriptor distance to the training corals; empty for a model without a σ widening) and the
-    warning codes.
+    descriptor distance to the training corals; empty for a model without a σ widening), the
+    shape novelty (the embedding distance; empty for a model without an embedding reference) and
+    the warning codes.
 
     Args:
         truth_scale: length of the record's unit in the prediction's units (e.g. cm per
             normalised unit when the prediction is in cm); the truth is scaled by its cube
             (volume) and square (area).
     """
-    distance = (prediction.novelty or {}).get("descriptor_distance")
+    novelty = prediction.novelty or {}
+    distance, seen = novelty.get("descriptor_distance"), novelty.get("embedding_distance")
     row: dict[str, Any] = {"id": record.id, "morphology": record.morphology,
                            "novelty": "" if distance is None else round(distance, 4),
+                           "shape_novelty": "" if seen is None else round(seen, 4),
                            "warnings": " ".join(w["code"] for w in warnings)}
     powers = {"volume": 3, "surface_area": 2}
     for target in TARGETS:
