@@ -288,6 +288,11 @@ def test_predict_warns_of_an_unfamiliar_shape_past_the_alarm_only():
     assert widened.volume_std == pytest.approx(3.0 * quiet.volume_std)
     assert widened.surface_area_std == pytest.approx(2.0 * quiet.surface_area_std)
     assert widened.novelty["widening"]["volume"] == pytest.approx(3.0 * quiet.novelty["widening"]["volume"])
+    assert widened.novelty["alarm_widening"] == {"volume": 3.0, "surface_area": 2.0} and raised.novelty["alarm_widening"] is None
+    (shape,) = [w for w in novelty_warnings(widened) if w["code"] == "unfamiliar_shape"]
+    assert "widened ×3.0 in volume and ×2.0 in area" in shape["message"]
+    model.novelty.shape_alarm = distance - 1.0 + 0.01
+    assert predict_cloud(model, unlike).volume_std == pytest.approx(quiet.volume_std)  # within the alarm: not widened
 
 
 def test_keeping_the_widening_fits_only_the_shape_alarm(tmp_path):

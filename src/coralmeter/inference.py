@@ -199,10 +199,10 @@ class Prediction:
     n_descriptors: int = 0
     novelty: dict[str, Any] | None = None
     """With a σ widening: ``{"descriptor_distance", "embedding_distance", "views", "one_sided", "extractor_forced", "widening": {target: factor},
-    "beyond_calibration": [feature, ...]}``
+    "beyond_calibration": [feature, ...], "unfamiliar_shape", "shape_alarm", "alarm_widening": {target: factor} | None}``
     (the distance in units of a typical training coral's; the scene's views and one-sidedness,
     None without a scene, when they count as the training scenes'; the factor by which σ was
-    widened)."""
+    widened in all, and the part of it the shape alarm gave)."""
     network_std: dict[str, float] | None = None
     """Per target, the network's σ (its variance plus the passes' spread) before any calibration."""
     embedding: np.ndarray | None = field(default=None, repr=False, compare=False)
@@ -274,6 +274,7 @@ def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: 
         standard = None if descriptors is None else standardised_descriptors(model, descriptors[0].numpy())
         features = model.novelty.features(standard, model.novelty.trained_views if views is None else views, one_sided,
                                           forced=forced, embedding=embedding)
+        unfamiliar = model.novelty.unfamiliar_shape(features)
         widening = {}
         for target in TARGETS:
             relative = model.novelty.relative_std(target, network_std[target] / values[target], features)
@@ -284,7 +285,9 @@ def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: 
                    "embedding_distance": model.novelty.embedding_distance(embedding),
                    "views": views, "one_sided": one_sided, "extractor_forced": forced, "widening": widening,
                    "beyond_calibration": model.novelty.beyond_calibration(features),
-                   "unfamiliar_shape": model.novelty.unfamiliar_shape(features), "shape_alarm": model.novelty.shape_alarm}
+                   "unfamiliar_shape": unfamiliar, "shape_alarm": model.novelty.shape_alarm,
+                   "alarm_widening": dict(model.novelty.alarm_widening) if unfamiliar and model.novelty.alarm_widening
+                   else None}
     return Prediction(n_points=len(cloud), descriptors_out_of_range=outside,
                       n_descriptors=0 if descriptors is None else int(descriptors.shape[-1]), novelty=novelty,
                       network_std=network_std, embedding=embedding, **values)

@@ -125,7 +125,8 @@ def novelty_warnings(prediction: Prediction) -> list[WarningEntry]:
                              f"what the network makes of this colony lies farther from its training corals "
                              f"({novelty['embedding_distance']:.2f}× their spacing) than it does for 95 % of held-out "
                              f"colonies captured alike ({1 + novelty['shape_alarm']:.2f}×): its shape may be one the "
-                             "model never learnt, and the numbers and their σ may both be wrong; check it another way"))
+                             "model never learnt, and the numbers and their σ may both be wrong; check it another way"
+                             + _alarm_widening(novelty.get("alarm_widening"))))
     beyond = novelty.get("beyond_calibration") or []
     if beyond:
         found.append(warning("beyond_calibration",
@@ -141,6 +142,13 @@ def novelty_warnings(prediction: Prediction) -> list[WarningEntry]:
     return [warning("unfamiliar", f"σ widened ×{widening['volume']:.1f} (volume) and ×{widening['surface_area']:.1f} "
                                   f"(area) because the input is unlike the training set"
                                   + (": " + "; ".join(why) if why else ""))] + found
+
+
+def _alarm_widening(factors: dict[str, float] | None) -> str:
+    if not factors:
+        return ""
+    return (f" (σ is widened ×{factors['volume']:.1f} in volume and ×{factors['surface_area']:.1f} in area for it, as "
+            "much as calibration colonies of other sources beyond the alarm needed)")
 
 
 def result_warnings(recipe: InputRecipe, scene: Scene, cloud: PointCloud, prediction: Prediction,

@@ -162,7 +162,8 @@ def calibrate(checkpoint: str | Path | None, reference: str | Path, fit: Sequenc
         fit_split: which corals of each calibration dataset.
         keep_widening: keep the model's fitted widening (scale, weights, their caps and its descriptor
             reference) and only add the embedding reference of ``reference`` and the shape alarm fitted
-            on ``fit``: σ stays as it was, the ``unfamiliar_shape`` warning becomes possible.
+            on ``fit``: σ stays as it was (but for ``unlike``'s widening of unfamiliar shapes), the
+            ``unfamiliar_shape`` warning becomes possible.
         unlike: calibration datasets of sources unlike the training corals (``DIR@EXTRACTOR`` as in
             ``fit``). Their corals, and those of ``fit``, beyond the shape alarm fit how much σ widens
             when the alarm is raised; they fit nothing else.
