@@ -319,6 +319,7 @@ def test_the_shipped_model_carries_the_shape_alarm_beside_its_widening():
     shipped = load_model(None)
     assert shipped.novelty is not None and shipped.novelty.embedding is not None
     assert 0.0 < shipped.novelty.shape_alarm < 1.0
+    assert shipped.novelty.alarm_widening["volume"] == 1.0 and shipped.novelty.alarm_widening["surface_area"] > 2.0
     assert all(w == 0.0 for w in np.asarray(shipped.novelty.weights["volume"])[len(FEATURES[:4]):])  # σ as fitted in 0.8.0
 
 
