@@ -9,7 +9,8 @@ import torch
 from coralmeter.errors import CoralmeterError
 from coralmeter.evaluate.calibrate import calibrate, fit_novelty
 from coralmeter.extract.base import PointCloud
-from coralmeter.inference import LoadedModel, export_weights, load_model, predict_cloud, standardised_descriptors
+from coralmeter.inference import (LoadedModel, Prediction, export_weights, load_model, predict_cloud,
+                                  standardised_descriptors)
 from coralmeter.inputs import Z_90
 from coralmeter.models.descriptors import model_descriptors
 from coralmeter.models.regressor import build_regressor
@@ -291,6 +292,11 @@ def test_predict_warns_of_an_unfamiliar_shape_past_the_alarm_only():
     assert widened.novelty["alarm_widening"] == {"volume": 3.0, "surface_area": 2.0} and raised.novelty["alarm_widening"] is None
     (shape,) = [w for w in novelty_warnings(widened) if w["code"] == "unfamiliar_shape"]
     assert "widened ×3.0 in volume and ×2.0 in area" in shape["message"]
+    # the alarm's part of the widening is told by unfamiliar_shape alone, the rest by unfamiliar
+    (unfamiliar,) = [w for w in novelty_warnings(widened) if w["code"] == "unfamiliar"]
+    assert f"×{quiet.novelty['widening']['volume']:.1f} (volume)" in unfamiliar["message"]
+    alone = Prediction(1.0, 0.3, 1.0, 0.2, 10, novelty=dict(widened.novelty, widening={"volume": 3.0, "surface_area": 2.0}))
+    assert [w["code"] for w in novelty_warnings(alone)] == ["unfamiliar_shape"]
     model.novelty.shape_alarm = distance - 1.0 + 0.01
     assert predict_cloud(model, unlike).volume_std == pytest.approx(quiet.volume_std)  # within the alarm: not widened
 

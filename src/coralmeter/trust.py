@@ -132,9 +132,11 @@ def novelty_warnings(prediction: Prediction) -> list[WarningEntry]:
         found.append(warning("beyond_calibration",
                              f"the input lies beyond the calibration corals in {', '.join(beyond)}: σ widens only as "
                              "far as they reach, so the interval may be too narrow; check the colony another way"))
-    if max(novelty["widening"].values()) <= WIDENED_WARNING:
+    # the alarm's own widening is told by unfamiliar_shape; this warning tells the rest
+    alarm = novelty.get("alarm_widening") or {}
+    widening = {target: factor / alarm.get(target, 1.0) for target, factor in novelty["widening"].items()}
+    if max(widening.values()) <= WIDENED_WARNING:
         return found
-    widening = novelty["widening"]
     distance, seen = novelty.get("descriptor_distance"), novelty.get("embedding_distance")
     why = [] if distance is None else [f"its descriptors lie {distance:.1f}× as far from the training corals as "
                                        "they lie from each other"]
