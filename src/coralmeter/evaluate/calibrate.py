@@ -185,6 +185,7 @@ def calibrate(checkpoint: str | Path | None, reference: str | Path, fit: Sequenc
     if keep_widening:
         novelty = model.novelty
         novelty.embedding = fresh.embedding
+
     def measured(entries: Sequence[str | Path]) -> list[CalibrationRow]:
         rows: list[CalibrationRow] = []
         for entry in entries:
