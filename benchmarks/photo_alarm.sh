@@ -7,13 +7,15 @@
 #   bash benchmarks/photo_alarm.sh /work/data [PER_FORM]
 #
 # Resumable (each step skips corals that have its output). With PER_FORM=12 (84 corals of the
-# train and val splits of /work/data/train1250; 2 cores): about 90 minutes, most of it the photo
+# train and val splits of DATA/train1250; 2 cores): about 90 minutes, most of it the photo
 # path's structure from motion.
+# Needs DATA/train1250 and DATA/test1250 (benchmarks/shipped_test_split.sh), DATA/inf_eval and DATA/scans.
 #
 #   pa_train      PER_FORM corals a form, black / plain / reef backgrounds, as photos.pt's training colonies
 #   pa_cal        4 val corals a form not in pa_train, reef floor and marker, full SfM: the alarm is fitted on these
-#   pa_inf        the Infinigen tables and tubes of /work/data/inf_eval (seeds 100–105), as pa_cal
-#   pa_scans      the two real scans of /work/data/scans, as pa_cal
+#   pa_inf        the Infinigen tables and tubes of DATA/inf_eval (seeds 100–105), as pa_cal
+#   pa_scans      the two real scans of DATA/scans, as pa_cal
+#   pa_test       3 test corals a form of DATA/test1250 (never trained or calibrated on), as pa_cal
 set -euo pipefail
 DATA=${1:?give the data folder}
 PER_FORM=${2:-12}
@@ -25,6 +27,7 @@ photo_like=(--width 512 --height 384 --texture 1 --light-intensity 0.1 --no-anti
 [ -d "$DATA/pa_train" ] || $PY benchmarks/subset_dataset.py "$DATA/train1250" "$DATA/pa_train" --splits train val --per-form "$PER_FORM"
 [ -d "$DATA/pa_cal" ] || $PY benchmarks/subset_dataset.py "$DATA/train1250" "$DATA/pa_cal" --splits val --per-form 4 --exclude "$DATA/pa_train"
 [ -d "$DATA/pa_inf" ] || $PY benchmarks/subset_dataset.py "$DATA/inf_eval" "$DATA/pa_inf" --splits train val test --per-form 12
+[ -d "$DATA/pa_test" ] || $PY benchmarks/subset_dataset.py "$DATA/test1250" "$DATA/pa_test" --splits test --per-form 3
 [ -d "$DATA/pa_scans" ] || $PY benchmarks/subset_dataset.py "$DATA/scans" "$DATA/pa_scans" --splits train val test --per-form 10
 photo_path() {  # photo_path SET SFM_SHARE BACKGROUND [render options...]
     local set=$1 share=$2 background=$3
@@ -37,6 +40,7 @@ photo_path pa_cal 1.0 reef --marker 0.25
 photo_path pa_train 0.2 mixed
 photo_path pa_inf 1.0 reef --marker 0.25
 photo_path pa_scans 1.0 reef --marker 0.25
+photo_path pa_test 1.0 reef --marker 0.25
 $CM calibrate --checkpoint src/coralmeter/weights/photos.pt --reference "$DATA/pa_train_rec" --reference-split train \
     --fit "$DATA/pa_cal_rec" --keep-widening --out "$DATA/photos_alarm.pt"
 echo "then: cp $DATA/photos_alarm.pt src/coralmeter/weights/photos.pt"
