@@ -325,6 +325,7 @@ def test_the_shipped_model_carries_the_shape_alarm_beside_its_widening():
     shipped = load_model(None)
     assert shipped.novelty is not None and shipped.novelty.embedding is not None
     assert 0.0 < shipped.novelty.shape_alarm < 1.0
+    assert all(w == 0.0 for w in np.asarray(shipped.novelty.weights["volume"])[len(FEATURES[:4]):])  # σ as fitted in 0.8.0
     assert shipped.novelty.alarm_widening["volume"] == 1.0 and shipped.novelty.alarm_widening["surface_area"] > 2.0
 
 
@@ -333,7 +334,6 @@ def test_the_shipped_photo_model_carries_a_shape_alarm_of_its_own():
     assert photos.source != load_model(None).source and photos.novelty.embedding is not None
     assert 0.0 < photos.novelty.shape_alarm < 1.0 and photos.novelty.trained_views == 30
     assert photos.novelty.alarm_widening is None  # too few calibration colonies beyond its alarm to fit one
-    assert all(w == 0.0 for w in np.asarray(shipped.novelty.weights["volume"])[len(FEATURES[:4]):])  # σ as fitted in 0.8.0
 
 
 def _alarmed_novelty() -> Novelty:
