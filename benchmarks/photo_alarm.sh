@@ -20,13 +20,8 @@
 #   pa_test       3 test corals a form of DATA/test1250 (never trained or calibrated on), as pa_cal
 #   pa_infn       the Infinigen tables and tubes of factory seeds >= 10 000 of DATA/infn_r30, as pa_cal: with
 #                 pa_cal's, those beyond the alarm fit how far σ widens when it is raised (calibrate --unlike)
-set -euo pipefail
-DATA=${1:?give the data folder}
+source "$(dirname "$0")/photo_common.sh" "$@"
 PER_FORM=${2:-12}
-CM=${CM:-.venv/bin/coralmeter}
-PY=${PY:-.venv/bin/python}
-export PYVISTA_OFF_SCREEN=true
-photo_like=(--width 512 --height 384 --texture 1 --light-intensity 0.1 --no-anti-aliasing --workers 2)
 
 [ -d "$DATA/pa_train" ] || $PY benchmarks/subset_dataset.py "$DATA/train1250" "$DATA/pa_train" --splits train val --per-form "$PER_FORM"
 [ -d "$DATA/pa_cal" ] || $PY benchmarks/subset_dataset.py "$DATA/train1250" "$DATA/pa_cal" --splits val --per-form 4 --exclude "$DATA/pa_train"

@@ -9,15 +9,10 @@
 #
 # Every step resumes where it stopped. With PER_FORM=20 (140 colonies) on 2 cores: generate
 # ~2 min, render ~25 min, photos ~55 min.
-set -euo pipefail
-DATA=${1:?give the data folder}
+source "$(dirname "$0")/photo_common.sh" "$@"
 PER_FORM=${2:-20}
-CM=${CM:-.venv/bin/coralmeter}
-PY=${PY:-.venv/bin/python}
 FORMS=(branching corymbose tabular massive columnar foliose fan)
-export PYVISTA_OFF_SCREEN=true
 set_dir="$DATA/photo_eval"
 $CM generate --out "$set_dir" --count $((PER_FORM * ${#FORMS[@]})) --seed 920000 --morphologies "${FORMS[@]}" --workers 2
-$CM render --dataset "$set_dir" --width 512 --height 384 --texture 1 --light-intensity 0.1 --no-anti-aliasing \
-    --background reef --marker 0.25 --workers 2
+$CM render --dataset "$set_dir" "${photo_like[@]}" --background reef --marker 0.25
 $PY benchmarks/photos.py "$set_dir" --out "$DATA/photo_eval_bench" --views 30 --stereo fast --workers 2

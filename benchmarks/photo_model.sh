@@ -14,13 +14,8 @@
 #   photo_train_rec  their photos through the photo path: true cameras for 80 %, full SfM for 20 %
 #   photo_cal        4 val corals a form not in photo_train, rendered as the test colonies are
 #                    (reef floor, ArUco marker), reconstructed with full SfM: σ is fitted on these
-set -euo pipefail
-DATA=${1:?give the data folder}
+source "$(dirname "$0")/photo_common.sh" "$@"
 PER_FORM=${2:-24}
-CM=${CM:-.venv/bin/coralmeter}
-PY=${PY:-.venv/bin/python}
-export PYVISTA_OFF_SCREEN=true
-photo_like=(--width 512 --height 384 --texture 1 --light-intensity 0.1 --no-anti-aliasing --workers 2)
 
 $PY benchmarks/subset_dataset.py "$DATA/train1250" "$DATA/photo_train" --splits train val --per-form "$PER_FORM"
 $PY benchmarks/subset_dataset.py "$DATA/train1250" "$DATA/photo_cal" --splits val --per-form 4 --exclude "$DATA/photo_train"
