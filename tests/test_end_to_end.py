@@ -15,6 +15,7 @@ from coralmeter.io.dataset import Dataset
 from coralmeter.render import RenderConfig, render_dataset
 from coralmeter.train import preset
 from coralmeter.train import train
+from coralmeter.train.module import CoralModule
 
 SPLITS = ["train"] * 4 + ["val", "test"]
 
@@ -123,6 +124,28 @@ def test_pipeline_end_to_end(small_dataset, tmp_path, capsys):
     assert "extractor_options.noise: model True, input False" in capsys.readouterr().err
     assert main(["evaluate", "--dataset", str(clean), "--checkpoint", str(result.weights), "--out", str(tmp_path / "e2"),
                  "--force"]) == 0
+
+
+class _WorseningModule(CoralModule):
+    """Validation that gets worse every epoch, so only the first epoch is ever the best one."""
+
+    def on_validation_epoch_end(self) -> None:
+        self._val_outputs.clear()
+        self.log("val_mape", float(self.current_epoch))
+
+
+def test_last_checkpoint_is_the_epoch_that_ended_last_even_when_it_is_not_the_best(small_dataset, tmp_path,
+                                                                                     monkeypatch):
+    import torch
+
+    monkeypatch.setattr("coralmeter.train.run.CoralModule", _WorseningModule)
+    config = preset("tiny")
+    config.max_epochs, config.monitor, config.patience = 3, "val_mape", 10
+    result = train(small_dataset, tmp_path / "run", config, progress=False)
+    checkpoints = result.best_checkpoint.parent
+    assert torch.load(checkpoints / "best.ckpt", weights_only=False)["epoch"] == 0
+    assert torch.load(checkpoints / "last.ckpt", weights_only=False)["epoch"] == 2
+    assert sorted(p.name for p in checkpoints.iterdir()) == ["best.ckpt", "last.ckpt"]
 
 
 def test_training_resumes_from_a_checkpoint(small_dataset, tmp_path):

@@ -106,8 +106,11 @@ def train(dataset_root: str | Path, out: str | Path, config: TrainConfig, resume
                               num_workers=config.num_workers, drop_last=len(train_set) > config.batch_size)
     val_loader = DataLoader(val_set, batch_size=config.batch_size, collate_fn=collate, num_workers=config.num_workers)
     checkpoint = ModelCheckpoint(dirpath=out / "checkpoints", filename="best", monitor=config.monitor, mode="min",
-                                 save_last=True, save_top_k=1)
-    callbacks = [checkpoint, EarlyStopping(monitor=config.monitor, mode="min", patience=config.patience)]
+                                 save_top_k=1)
+    # Lightning's own save_last rewrites last.ckpt only when the best one improves; a resume must start from the
+    # epoch that ended last, so a second callback without a monitor rewrites it after every epoch.
+    latest = ModelCheckpoint(dirpath=out / "checkpoints", filename="last", save_top_k=1, enable_version_counter=False)
+    callbacks = [checkpoint, latest, EarlyStopping(monitor=config.monitor, mode="min", patience=config.patience)]
     trainer = L.Trainer(
         default_root_dir=out, max_epochs=config.max_epochs, accelerator=config.accelerator, devices=config.devices,
         num_nodes=config.num_nodes, strategy=config.strategy, callbacks=callbacks,
@@ -116,7 +119,7 @@ def train(dataset_root: str | Path, out: str | Path, config: TrainConfig, resume
         max_time={"minutes": config.max_time_minutes} if config.max_time_minutes else None,
     )
     trainer.fit(module, train_loader, val_loader, ckpt_path=str(resume) if resume else None)
-    best = Path(checkpoint.best_model_path or checkpoint.last_model_path)
+    best = Path(checkpoint.best_model_path or latest.best_model_path)
     result = TrainResult(run_dir=out, best_checkpoint=best, weights=out / "weights.pt", calibration={},
                          seconds=time.time() - started)
     if not trainer.is_global_zero:
