@@ -35,3 +35,20 @@ def test_one_worker_still_gets_a_fresh_process_per_task_when_asked():
 def test_bad_workers_are_refused():
     with pytest.raises(CoralmeterError, match="--workers must be at least 1"):
         run_tasks(pid_and_square, [1], workers=0)
+
+
+def threads_here(_: int) -> tuple[int, int, int]:
+    import cv2
+    import torch
+
+    from coralmeter.parallel import threads
+
+    return threads(), torch.get_num_threads(), cv2.getNumThreads()
+
+
+def test_workers_use_one_thread_of_every_native_library():
+    from coralmeter.parallel import threads
+
+    assert threads() == 2 and threads(4) == 4  # in the main process, the caller's default
+    for fresh in (False, True):
+        assert set(run_tasks(threads_here, range(2), workers=2, progress=False, fresh_workers=fresh)) == {(1, 1, 1)}

@@ -66,13 +66,30 @@ def run_tasks(
     return results
 
 
+_WORKER_THREADS: int | None = None
+"""Set in worker processes: the threads each of them may use (one)."""
+
+
+def threads(default: int = 2) -> int:
+    """How many threads a native library (COLMAP, OpenCV) may use here: one in a worker process, else ``default``."""
+    return _WORKER_THREADS if _WORKER_THREADS is not None else default
+
+
 def _single_thread() -> None:
-    """Worker processes use one BLAS/torch thread each so that N workers use N cores."""
+    """Worker processes use one thread each (BLAS, torch, OpenCV, COLMAP) so that N workers use N cores."""
+    global _WORKER_THREADS
+    _WORKER_THREADS = 1
     os.environ["OMP_NUM_THREADS"] = "1"
     try:
         import torch
 
         torch.set_num_threads(1)
+    except ImportError:
+        pass
+    try:
+        import cv2
+
+        cv2.setNumThreads(1)
     except ImportError:
         pass
 

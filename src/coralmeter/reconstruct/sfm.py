@@ -21,6 +21,7 @@ import numpy as np
 
 from coralmeter.errors import CoralmeterError, MissingExtraError
 from coralmeter.io.scene import OPENGL_TO_OPENCV, Camera, axes_meeting_point
+from coralmeter.parallel import threads
 
 logger = logging.getLogger(__name__)
 
@@ -316,12 +317,12 @@ def run_sfm(image_dir: Path, names: list[str], intrinsics: list[Intrinsics | Non
         reader.mask_path = str(mask_dir)
     extraction = pycolmap.FeatureExtractionOptions()
     extraction.sift.max_num_features = options.max_features
-    extraction.num_threads = 2
+    extraction.num_threads = threads()
     pycolmap.extract_features(database_path, image_dir, image_names=names, camera_mode=pycolmap.CameraMode.PER_IMAGE,
                               reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu)
     known = _set_known_intrinsics(pycolmap, database_path, names, intrinsics, model)
     matching = pycolmap.FeatureMatchingOptions()
-    matching.num_threads = 2
+    matching.num_threads = threads()
     verification = pycolmap.TwoViewGeometryOptions()
     verification.ransac.random_seed = options.seed
     matcher = options.matcher
@@ -427,7 +428,7 @@ def _map(pycolmap, mapper: str, database_path: Path, image_dir: Path, output: Pa
     refine_extra = options.camera_model == "OPENCV"
     if mapper == "incremental":
         pipeline = pycolmap.IncrementalPipelineOptions()
-        pipeline.num_threads = 2
+        pipeline.num_threads = threads()
         pipeline.random_seed = options.seed
         pipeline.min_model_size = options.min_registered
         pipeline.ba_refine_focal_length = refine_focal
@@ -437,7 +438,7 @@ def _map(pycolmap, mapper: str, database_path: Path, image_dir: Path, output: Pa
         pipeline.mapper.abs_pose_refine_extra_params = refine_extra
         return pycolmap.incremental_mapping(database_path, image_dir, output, options=pipeline)
     pipeline = pycolmap.GlobalPipelineOptions()
-    pipeline.num_threads = 2
+    pipeline.num_threads = threads()
     pipeline.random_seed = options.seed
     pipeline.min_model_size = options.min_registered
     pipeline.mapper.bundle_adjustment.refine_focal_length = refine_focal
