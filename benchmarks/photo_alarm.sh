@@ -20,6 +20,8 @@
 #   pa_test       3 test corals a form of DATA/test1250 (never trained or calibrated on), as pa_cal
 #   pa_infn       the Infinigen tables and tubes of factory seeds >= 10 000 of DATA/infn_r30, as pa_cal: with
 #                 pa_cal's, those beyond the alarm fit how far σ widens when it is raised (calibrate --unlike)
+#   pa_infu       where DATA/infu_r30 exists (benchmarks/infinigen_unlike.sh), its Infinigen colonies as pa_cal,
+#                 unlike colonies beside pa_infn's
 source "$(dirname "$0")/photo_common.sh" "$@"
 PER_FORM=${2:-12}
 
@@ -42,6 +44,12 @@ photo_path pa_inf 1.0 reef --marker 0.25
 photo_path pa_scans 1.0 reef --marker 0.25
 photo_path pa_test 1.0 reef --marker 0.25
 photo_path pa_infn 1.0 reef --marker 0.25
+unlike=("$DATA/pa_infn_rec")
+if [ -f "$DATA/infu_r30/corals.csv" ]; then
+    [ -d "$DATA/pa_infu" ] || $PY benchmarks/subset_dataset.py "$DATA/infu_r30" "$DATA/pa_infu" --splits train val test --per-form 100
+    photo_path pa_infu 1.0 reef --marker 0.25
+    unlike+=("$DATA/pa_infu_rec")
+fi
 $CM calibrate --checkpoint src/coralmeter/weights/photos.pt --reference "$DATA/pa_train_rec" --reference-split train \
-    --fit "$DATA/pa_cal_rec" --unlike "$DATA/pa_infn_rec" --keep-widening --out "$DATA/photos_alarm.pt"
+    --fit "$DATA/pa_cal_rec" --unlike "${unlike[@]}" --keep-widening --out "$DATA/photos_alarm.pt"
 echo "then: cp $DATA/photos_alarm.pt src/coralmeter/weights/photos.pt"
