@@ -37,18 +37,33 @@ def test_bad_workers_are_refused():
         run_tasks(pid_and_square, [1], workers=0)
 
 
-def threads_here(_: int) -> tuple[int, int, int]:
-    import cv2
+def threads_here(_: int) -> tuple[int, int]:
     import torch
 
     from coralmeter.parallel import threads
 
-    return threads(), torch.get_num_threads(), cv2.getNumThreads()
+    return threads(), torch.get_num_threads()
 
 
-def test_workers_use_one_thread_of_every_native_library():
+def blur_sum(value: int) -> int:
+    import cv2
+    import numpy as np
+
+    return int(cv2.GaussianBlur(np.full((64, 64), value, np.uint8), (5, 5), 0).sum())
+
+
+def test_workers_use_one_thread_for_torch_and_colmap():
     from coralmeter.parallel import threads
 
     assert threads() == 2 and threads(4) == 4  # in the main process, the caller's default
     for fresh in (False, True):
-        assert set(run_tasks(threads_here, range(2), workers=2, progress=False, fresh_workers=fresh)) == {(1, 1, 1)}
+        assert set(run_tasks(threads_here, range(2), workers=2, progress=False, fresh_workers=fresh)) == {(1, 1)}
+
+
+def test_workers_forked_after_opencv_ran_threads_do_not_hang():
+    import cv2
+    import numpy as np
+
+    image = np.random.default_rng(0).integers(0, 255, (1500, 1500, 3), dtype=np.uint8)
+    cv2.GaussianBlur(image, (31, 31), 0)  # OpenCV's thread pool is up in this process
+    assert run_tasks(blur_sum, [1, 2], workers=2, progress=False) == [64 * 64, 2 * 64 * 64]

@@ -71,12 +71,16 @@ _WORKER_THREADS: int | None = None
 
 
 def threads(default: int = 2) -> int:
-    """How many threads a native library (COLMAP, OpenCV) may use here: one in a worker process, else ``default``."""
+    """How many threads COLMAP may use here: one in a worker process, else ``default``.
+
+    OpenCV's thread pool is left alone: a worker forked from a process that used it hangs in
+    ``cv2.setNumThreads``.
+    """
     return _WORKER_THREADS if _WORKER_THREADS is not None else default
 
 
 def _single_thread() -> None:
-    """Worker processes use one thread each (BLAS, torch, OpenCV, COLMAP) so that N workers use N cores."""
+    """Worker processes use one thread each (BLAS, torch, COLMAP) so that N workers use N cores."""
     global _WORKER_THREADS
     _WORKER_THREADS = 1
     os.environ["OMP_NUM_THREADS"] = "1"
@@ -84,12 +88,6 @@ def _single_thread() -> None:
         import torch
 
         torch.set_num_threads(1)
-    except ImportError:
-        pass
-    try:
-        import cv2
-
-        cv2.setNumThreads(1)
     except ImportError:
         pass
 
