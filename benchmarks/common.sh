@@ -13,6 +13,9 @@ python=${PYTHON:-python}
 workers=${WORKERS:-${default_workers:-2}}
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
 as_trained=(--width 512 --height 384 --no-rgb)
+# the σ calibration sets of benchmarks/trust_sets.sh, as `calibrate --fit` takes them
+calibration_sets=("$data/val_ring" "$data/val_ring8" "$data/val_ring4" "$data/val_section80" "$data/val_sphere"
+    "$data/val_carve@carve")
 
 scene() {  # scene SOURCE NAME SPLITS PART [render options...]
     local source=$1 name=$2 splits=$3 part=$4

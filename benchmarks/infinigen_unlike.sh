@@ -24,6 +24,5 @@ read -ra factories <<< "${FACTORIES:-table tube}"
 scene inf_unlike infu_r30 "train val test" 0/1
 if [ ! -f "$out" ]; then
     "${coralmeter[@]}" calibrate --checkpoint "$checkpoint" --reference "$data/ref_mix" --reference-split train \
-        --fit "$data/val_ring" "$data/val_ring8" "$data/val_ring4" "$data/val_section80" "$data/val_sphere" \
-        "$data/val_carve@carve" --unlike "$data/infn_r30" "$data/infu_r30" --keep-widening --out "$out"
+        --fit "${calibration_sets[@]}" --unlike "$data/infn_r30" "$data/infu_r30" --keep-widening --out "$out"
 fi

@@ -25,7 +25,7 @@ read -ra inf_cal <<< "${INF_CAL:-inf_cal}"
 sources=()
 for name in "${reference[@]}"; do sources+=("$data/$name"); done
 "$python" "$here/merge_datasets.py" "$data/ref_mix" "${sources[@]}"
-fit=("$data/val_ring" "$data/val_ring8" "$data/val_ring4" "$data/val_section80" "$data/val_sphere" "$data/val_carve@carve")
+fit=("${calibration_sets[@]}")
 for name in "${inf_cal[@]}"; do
     if [ -f "$data/$name/corals.csv" ]; then fit+=("$data/$name"); fi
 done

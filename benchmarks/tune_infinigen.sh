@@ -42,7 +42,7 @@ if [ ! -f "$data/run_new/weights.pt" ]; then
         --max-time-minutes "${TUNE_MINUTES:-25}" \
         --out "$data/run_new"
 fi
-fit=("$data/val_ring" "$data/val_ring8" "$data/val_ring4" "$data/val_section80" "$data/val_sphere" "$data/val_carve@carve")
+fit=("${calibration_sets[@]}")
 if [ -f "$data/inf_cal/corals.csv" ]; then fit+=("$data/inf_cal"); fi
 if [ ! -f "$data/new_calibrated.pt" ]; then
     "${coralmeter[@]}" calibrate --checkpoint "$data/run_new/weights.pt" --reference "$data/mix_new" \
