@@ -75,7 +75,7 @@ def _evaluate(task: tuple[str, str, str, dict, list[int], str]) -> list[dict]:
 
     from coralmeter.reconstruct.photos import export_photos
     from coralmeter.reconstruct.pipeline import ReconstructOptions, reconstruct
-    from coralmeter.reconstruct.sfm import pose_errors
+    from coralmeter.reconstruct.sfm import SfmOptions, pose_errors
 
     torch.set_num_threads(1)
     coral_id, morphology, source_scene, truth, view_counts, out = task
@@ -89,7 +89,7 @@ def _evaluate(task: tuple[str, str, str, dict, list[int], str]) -> list[dict]:
     if not photos.is_dir():
         export_photos(source_scene, photos)
     base = ReconstructOptions(target=f"aruco:4x4:{truth['marker_cm']:g}cm" if marker else None,
-                              stereo=truth["stereo"])
+                              stereo=truth["stereo"], sfm=SfmOptions(upsample=truth["upsample"]))
     with tempfile.TemporaryDirectory() as scratch:
         for views in view_counts:
             if views >= len(true_cameras):
@@ -230,6 +230,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--views", type=int, nargs="+", default=[30, 16, 8])
     parser.add_argument("--stereo", default="fast")
+    parser.add_argument("--sfm-upsample", default="auto", help="SIFT on photos doubled in size: auto, always, never")
     parser.add_argument("--marker-cm", type=float, default=3.0, help="what the rendered marker's side stands for")
     parser.add_argument("--limit", type=int, default=0)
     parser.add_argument("--workers", type=int, default=1)
@@ -246,7 +247,8 @@ def main() -> None:
             done += json.loads(saved.read_text())
             finished.add(record.id)
     tasks = [(r.id, r.morphology, str(dataset.scene_dir(r.id)),
-              {"volume": r.volume, "surface_area": r.surface_area, "marker_cm": args.marker_cm, "stereo": args.stereo},
+              {"volume": r.volume, "surface_area": r.surface_area, "marker_cm": args.marker_cm, "stereo": args.stereo,
+               "upsample": args.sfm_upsample},
               args.views, str(args.out)) for r in records if r.id not in finished]
     started = time.perf_counter()
     for rows in run_tasks(_evaluate, tasks, workers=args.workers, description="photos", progress=True):
@@ -259,7 +261,8 @@ def main() -> None:
         writer.writeheader()
         writer.writerows(done)
     models = sorted({r.get("model") for r in done if r.get("model")})
-    print(f"{len(records)} corals, stereo {args.stereo}, photo model {', '.join(models) or '-'}, "
+    print(f"{len(records)} corals, stereo {args.stereo}, SIFT upsampling {args.sfm_upsample}, "
+          f"photo model {', '.join(models) or '-'}, "
           f"{time.perf_counter() - started:.0f} s this run\n")
     for views in sorted({int(r["views"]) for r in done}, reverse=True):
         print(f"### {views} views\n")

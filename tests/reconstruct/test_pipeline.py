@@ -16,7 +16,7 @@ from coralmeter.reconstruct.photos import export_photos
 from coralmeter.reconstruct.pipeline import (
     RECONSTRUCT_KEY, ReconstructOptions, default_scene_dir, is_photo_folder, reconstruct, register_photos,
 )
-from coralmeter.reconstruct.sfm import pose_errors
+from coralmeter.reconstruct.sfm import SfmOptions, pose_errors
 from coralmeter.render import RenderConfig, render_scene
 from shapes import lobed_blob
 
@@ -76,6 +76,18 @@ def test_photos_become_a_scene_with_true_poses_masks_depth_and_scale(rendered, s
     assert scene.unit_cm * units == pytest.approx(3.0 / MARKER, rel=0.03)
     cloud = extract_scene(out, "depth")
     assert cloud.scale * scene.unit_cm == pytest.approx(3.0 / MARKER, rel=0.08)  # the blob's largest side is 1 unit
+
+
+def test_sift_on_photos_doubled_finds_several_times_the_points_and_poses_no_better(rendered):
+    truth = [frame.camera for frame in load_scene(rendered / "render").frames]
+    found = {}
+    for upsample in ("never", "always"):
+        registration = register_photos(rendered / "photos", ReconstructOptions(sfm=SfmOptions(upsample=upsample)))
+        found[upsample] = registration.result.report
+        errors = pose_errors(registration.result.cameras, truth)
+        assert errors["registered"] == 20 and errors["rotation_deg_median"] < 0.5, upsample
+    assert found["never"]["first_octave"] == 0 and found["always"]["first_octave"] == -1
+    assert found["always"]["points"] > 2 * found["never"]["points"]
 
 
 def test_true_cameras_from_a_transforms_json(rendered, tmp_path):

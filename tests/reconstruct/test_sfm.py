@@ -107,12 +107,48 @@ def test_pose_errors_sees_rotation_noise():
 
 
 def test_options_refuse_unknown_choices():
-    with pytest.raises(CoralmeterError, match="--mapper 'glomap' is unknown: choose one of auto, incremental, global"):
+    with pytest.raises(CoralmeterError, match="--sfm.mapper 'glomap' is unknown: choose one of auto, incremental, glo"):
         SfmOptions(mapper="glomap").validate()
     with pytest.raises(CoralmeterError, match="camera-model"):
         SfmOptions(camera_model="FISHEYE").validate()
     with pytest.raises(CoralmeterError, match="max_reprojection_px"):
         SfmOptions(max_reprojection_px=0).validate()
+    with pytest.raises(CoralmeterError, match="--sfm.upsample 'twice' is unknown: choose one of auto, always, never"):
+        SfmOptions(upsample="twice").validate()
+
+
+@pytest.mark.parametrize(("upsample", "registered_as_they_are", "passes", "kept"), [
+    ("auto", 8, [0], 0),  # every photo registered: no second pass
+    ("auto", 5, [0, -1], -1),  # photos left out: SIFT again on photos doubled, and that model kept
+    ("always", 5, [-1], -1),
+    ("never", 5, [0], 0),
+])
+def test_sift_on_doubled_photos_runs_only_when_the_photos_as_they_are_leave_some_unregistered(
+        tmp_path, monkeypatch, upsample, registered_as_they_are, passes, kept):
+    pytest.importorskip("pycolmap")
+    from coralmeter.reconstruct import sfm
+
+    names = [f"{i:03d}.jpg" for i in range(8)]
+    ran = []
+
+    def features(pycolmap, image_dir, names, intrinsics, work_dir, options, mask_dir, first_octave):
+        ran.append(first_octave)
+        return work_dir / "database.db", True, "exhaustive"
+
+    def best_model(pycolmap, database_path, image_dir, names, known, work_dir, options, first_octave, tried, best):
+        registered = registered_as_they_are if first_octave == 0 else len(names)
+        summary = {"registered": registered, "registered_photos": names[:registered], "weak_photos": [],
+                   "missing_photos": names[registered:], "reprojection_px": 0.3, "points": 100 * (2 - first_octave),
+                   "mapper": "incremental", "first_octave": first_octave, "refused": None}
+        tried.append(summary)
+        return best if best is not None and not sfm._better(summary, best[1]) else (_Model([], 0, 0.3), summary)
+
+    monkeypatch.setattr(sfm, "_features_and_matches", features)
+    monkeypatch.setattr(sfm, "_best_model", best_model)
+    monkeypatch.setattr(sfm, "_cameras_from", lambda model, names, registered: ([None] * len(names), []))
+    result = sfm.run_sfm(tmp_path, names, [None] * len(names), tmp_path / "work", SfmOptions(upsample=upsample))
+    assert ran == passes
+    assert result.report["first_octave"] == kept and result.report["points"] == 100 * (2 - kept)
 
 
 class _Image:
@@ -135,6 +171,10 @@ class _Model:
 
     def compute_mean_reprojection_error(self):
         return self._reprojection
+
+    @property
+    def points3D(self):
+        return {}
 
 
 def test_photos_a_model_barely_observes_are_not_registered_and_a_model_of_a_point_is_refused():

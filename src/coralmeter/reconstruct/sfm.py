@@ -32,6 +32,10 @@ MATCHERS: tuple[str, ...] = ("auto", "exhaustive", "ring")
 """auto: exhaustive for up to 60 photos, else ring; ring: each photo with its neighbours in name order, wrapping
 round (the loop closure of a capture that circles the colony)."""
 
+UPSAMPLING: tuple[str, ...] = ("auto", "always", "never")
+"""SIFT on photos doubled in size first (COLMAP's first octave -1): always, never, or auto (the photos as they are
+first, doubled only when that leaves photos unregistered)."""
+
 CAMERA_MODELS: tuple[str, ...] = ("PINHOLE", "OPENCV")
 """PINHOLE: no lens distortion; OPENCV: radial and tangential distortion refined, photos undistorted to a pinhole."""
 
@@ -54,6 +58,9 @@ class SfmOptions:
     """Lens model: PINHOLE, or OPENCV (distortion refined; photos are undistorted to a pinhole)."""
     max_features: int = 8192
     """SIFT features per photo."""
+    upsample: str = "auto"
+    """SIFT on photos doubled in size: auto (only when the photos as they are leave some unregistered), always
+    (COLMAP's default: several times the features and the time) or never."""
     max_reprojection_px: float = 1.5
     """A model whose mean reprojection error is larger is refused (mirrored or broken models show ~1 px and more)."""
     min_registered: int = 3
@@ -70,10 +77,11 @@ class SfmOptions:
         Raises:
             CoralmeterError: naming the first bad value.
         """
-        for name, choices in (("mapper", MAPPERS), ("matcher", MATCHERS), ("camera_model", CAMERA_MODELS)):
+        for name, choices in (("mapper", MAPPERS), ("matcher", MATCHERS), ("camera_model", CAMERA_MODELS),
+                              ("upsample", UPSAMPLING)):
             if getattr(self, name) not in choices:
-                raise CoralmeterError(f"--{name.replace('_', '-')} {getattr(self, name)!r} is unknown: choose one of "
-                                      f"{', '.join(choices)}")
+                raise CoralmeterError(f"--sfm.{name.replace('_', '-')} {getattr(self, name)!r} is unknown: "
+                                      f"choose one of {', '.join(choices)}")
         if self.ring_overlap < 1 or self.max_features < 64 or self.min_registered < 2 or self.min_photo_points < 0:
             raise CoralmeterError("ring_overlap must be >= 1, max_features >= 64, min_registered >= 2 "
                                   "and min_photo_points >= 0")
@@ -308,6 +316,55 @@ def run_sfm(image_dir: Path, names: list[str], intrinsics: list[Intrinsics | Non
     options = (options or SfmOptions()).validate()
     started = time.perf_counter()
     work_dir.mkdir(parents=True, exist_ok=True)
+    first_octaves = {"auto": [0, -1], "always": [-1], "never": [0]}[options.upsample]
+    tried: list[dict[str, Any]] = []
+    best = None
+    seconds = {"features_and_matching": 0.0, "mapping": 0.0}
+    for first_octave in first_octaves:
+        mark = time.perf_counter()
+        database_path, known, matcher = _features_and_matches(pycolmap, image_dir, names, intrinsics, work_dir, options,
+                                                              mask_dir, first_octave)
+        matched = time.perf_counter()
+        seconds["features_and_matching"] += matched - mark
+        best = _best_model(pycolmap, database_path, image_dir, names, known, work_dir, options, first_octave, tried,
+                           best)
+        seconds["mapping"] += time.perf_counter() - matched
+        if best is not None and best[1]["registered"] == len(names):
+            break
+        if first_octave != first_octaves[-1]:
+            logger.info("SIFT on the photos as they are left %d of %d photos unregistered: again on photos doubled "
+                        "in size", len(names) - (best[1]["registered"] if best else 0), len(names))
+    if best is None:
+        doubled = " (photos doubled)" if len(first_octaves) > 1 else ""
+        reasons = "; ".join(f"{t['mapper']}{doubled if t['first_octave'] < 0 else ''}: {_why_not(t)}"
+                            for t in tried) or "no model"
+        raise CoralmeterError(
+            f"structure from motion registered no usable model of the {len(names)} photos ({reasons}): "
+            "take more overlapping photos (30 around the colony), give --focal-px, or give cameras with --colmap-model")
+    reconstruction, summary = best
+    cameras, distortion = _cameras_from(reconstruction, names, summary["registered_photos"])
+    if summary["weak_photos"]:
+        logger.warning("%d photos posed by %s mapping observe fewer than %d of its points and are left unregistered: %s",
+                       len(summary["weak_photos"]), summary["mapper"], options.min_photo_points,
+                       ", ".join(summary["weak_photos"]))
+    points = np.array([point.xyz for point in reconstruction.points3D.values()], dtype=np.float64).reshape(-1, 3)
+    report = {
+        "mapper": summary["mapper"], "matcher": matcher, "models_tried": tried,
+        "registered": summary["registered"], "photos": len(names), "missing_photos": summary["missing_photos"],
+        "reprojection_px": summary["reprojection_px"], "points": summary["points"],
+        "intrinsics_fixed": int(sum(k is not None for k in intrinsics)), "first_octave": summary["first_octave"],
+        "seconds": seconds,
+    }
+    logger.info("structure from motion: %d/%d photos registered by %s mapping, %.2f px, %.1f s", report["registered"],
+                len(names), summary["mapper"], summary["reprojection_px"], time.perf_counter() - started)
+    return SfmResult(cameras=cameras, distortion=distortion, points=points, report=report)
+
+
+def _features_and_matches(pycolmap, image_dir: Path, names: list[str], intrinsics: list[Intrinsics | None],
+                          work_dir: Path, options: SfmOptions, mask_dir: Path | None,
+                          first_octave: int) -> tuple[Path, bool, str]:
+    """SIFT features and their verified matches in a new COLMAP database: its path, whether the intrinsics are
+    held fixed, and the matcher used."""
     database_path = work_dir / "database.db"
     database_path.unlink(missing_ok=True)
     model = "OPENCV" if options.camera_model == "OPENCV" else "PINHOLE"
@@ -317,6 +374,7 @@ def run_sfm(image_dir: Path, names: list[str], intrinsics: list[Intrinsics | Non
         reader.mask_path = str(mask_dir)
     extraction = pycolmap.FeatureExtractionOptions()
     extraction.sift.max_num_features = options.max_features
+    extraction.sift.first_octave = first_octave
     extraction.num_threads = threads()
     pycolmap.extract_features(database_path, image_dir, image_names=names, camera_mode=pycolmap.CameraMode.PER_IMAGE,
                               reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu)
@@ -336,9 +394,14 @@ def run_sfm(image_dir: Path, names: list[str], intrinsics: list[Intrinsics | Non
         pairing.match_list_path = str(_pairs_file(names, options.ring_overlap, work_dir / "pairs.txt"))
         pycolmap.match_image_pairs(database_path, matching_options=matching, pairing_options=pairing,
                                    verification_options=verification, device=pycolmap.Device.cpu)
-    matched = time.perf_counter()
-    tried: list[dict[str, Any]] = []
-    best = None
+    return database_path, known, matcher
+
+
+def _best_model(pycolmap, database_path: Path, image_dir: Path, names: list[str], known: bool, work_dir: Path,
+                options: SfmOptions, first_octave: int, tried: list[dict[str, Any]],
+                best: tuple | None) -> tuple | None:
+    """Map with each mapper until one registers every photo; the best usable model so far, each model's summary
+    appended to ``tried``."""
     mappers = ["incremental", "global"] if options.mapper == "auto" else [options.mapper]
     for mapper in mappers:
         output = work_dir / mapper
@@ -348,12 +411,13 @@ def run_sfm(image_dir: Path, names: list[str], intrinsics: list[Intrinsics | Non
             models = _map(pycolmap, mapper, database_path, image_dir, output, names, known, options)
         except Exception as error:  # COLMAP reports failures as plain runtime errors
             logger.warning("%s mapping failed: %s", mapper, error)
-            tried.append({"mapper": mapper, "models": 0, "error": str(error)})
+            tried.append({"mapper": mapper, "first_octave": first_octave, "models": 0, "error": str(error)})
             continue
         for reconstruction in models.values():
             summary = _model_summary(reconstruction, names, options.min_photo_points)
             summary["in_front"] = _cheirality(reconstruction)
             summary["mapper"] = mapper
+            summary["first_octave"] = first_octave
             summary["refused"] = _usable(summary, options)
             tried.append({key: value for key, value in summary.items() if key != "registered_photos"})
             if summary["refused"] is None and (best is None or _better(summary, best[1])):
@@ -362,28 +426,7 @@ def run_sfm(image_dir: Path, names: list[str], intrinsics: list[Intrinsics | Non
                     best[1]["registered"] if best else 0, len(names))
         if best is not None and best[1]["registered"] == len(names):
             break
-    if best is None:
-        reasons = "; ".join(f"{t['mapper']}: {_why_not(t)}" for t in tried) or "no model"
-        raise CoralmeterError(
-            f"structure from motion registered no usable model of the {len(names)} photos ({reasons}): "
-            "take more overlapping photos (30 around the colony), give --focal-px, or give cameras with --colmap-model")
-    reconstruction, summary = best
-    cameras, distortion = _cameras_from(reconstruction, names, summary["registered_photos"])
-    if summary["weak_photos"]:
-        logger.warning("%d photos posed by %s mapping observe fewer than %d of its points and are left unregistered: %s",
-                       len(summary["weak_photos"]), summary["mapper"], options.min_photo_points,
-                       ", ".join(summary["weak_photos"]))
-    points = np.array([point.xyz for point in reconstruction.points3D.values()], dtype=np.float64).reshape(-1, 3)
-    report = {
-        "mapper": summary["mapper"], "matcher": matcher, "models_tried": tried,
-        "registered": summary["registered"], "photos": len(names), "missing_photos": summary["missing_photos"],
-        "reprojection_px": summary["reprojection_px"], "points": summary["points"],
-        "intrinsics_fixed": int(sum(k is not None for k in intrinsics)),
-        "seconds": {"features_and_matching": matched - started, "mapping": time.perf_counter() - matched},
-    }
-    logger.info("structure from motion: %d/%d photos registered by %s mapping, %.2f px, %.1f s", report["registered"],
-                len(names), summary["mapper"], summary["reprojection_px"], time.perf_counter() - started)
-    return SfmResult(cameras=cameras, distortion=distortion, points=points, report=report)
+    return best
 
 
 def _why_not(tried: dict[str, Any]) -> str:
