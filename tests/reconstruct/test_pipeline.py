@@ -10,6 +10,7 @@ import pytest
 
 from coralmeter.errors import CoralmeterError
 from coralmeter.extract import extract_scene
+from coralmeter.extract.vggt import similarity_fit
 from coralmeter.io.scene import load_scene
 from coralmeter.recipe import capture_kind
 from coralmeter.reconstruct.photos import export_photos
@@ -74,8 +75,12 @@ def test_photos_become_a_scene_with_true_poses_masks_depth_and_scale(rendered, s
     assert np.median(np.concatenate(depth_errors)) < 0.02
     # 1 scene unit = unit_cm: the marker's side (MARKER true units) is 3 cm.
     assert scene.unit_cm * units == pytest.approx(3.0 / MARKER, rel=0.03)
+    # The cloud's robust box is the blob's box in the scene's own axes, whose azimuth SfM sets
+    # (an elongated blob's box grows when turned about the vertical), in centimetres.
+    scale, rotation, translation = similarity_fit(centres, true_centres)
+    blob = (np.asarray(lobed_blob(4, lobes=7, subdivisions=5).vertices) - translation) @ rotation / scale
     cloud = extract_scene(out, "depth")
-    assert cloud.scale * scene.unit_cm == pytest.approx(3.0 / MARKER, rel=0.08)  # the blob's largest side is 1 unit
+    assert cloud.scale * scene.unit_cm == pytest.approx(np.ptp(blob, axis=0).max() * scene.unit_cm, rel=0.03)
 
 
 def test_sift_on_photos_doubled_finds_several_times_the_points_and_poses_no_better(rendered):
