@@ -277,6 +277,33 @@ def test_ground_agreement_tells_the_ground_from_what_stands_on_it(reef):
     assert np.mean(found_ground) >= 0.25  # textured ground is found (not all: shaded ripples change with the light)
 
 
+@pytest.mark.parametrize("eye_height", [1.5, -0.5])  # a camera above the ground, and one below it
+def test_ground_homography_maps_a_pixel_where_its_ground_point_projects(eye_height):
+    """The plane's homography, its hit test and its depth row agree with casting each ray onto the ground
+    (z = 0.25) and projecting the point into a neighbour; the cameras look level, so half the rays miss, and the neighbour faces the other way."""
+    from coralmeter.render.cameras import look_at
+
+    normal, offset = np.array([0.0, 0.0, 1.0]), 0.25
+    camera, other = (Camera(width=64, height=48, fl_x=40.0, fl_y=41.0, cx=31.0, cy=25.0,
+                            camera_to_world=look_at(np.array([3.0 * np.cos(a), 3.0 * np.sin(a), eye_height]),
+                                                    np.array([0.0, 0.0, eye_height])))
+                     for a in (0.0, 2.5))
+    origins, directions = camera.pixel_rays()
+    reach = (offset - origins @ normal) / (directions @ normal)
+    hits = reach > 0
+    uv, depth = other.project(origins[hits] + reach[hits, None] * directions[hits])
+    rays = masks._pixel_to_ray(camera)
+    height_below = offset - float(camera.position @ normal)
+    rows, columns = np.divmod(np.arange(camera.width * camera.height), camera.width)
+    pixels = np.c_[columns + 0.5, rows + 0.5, np.ones(len(rows))]
+    assert np.array_equal((pixels @ (normal @ rays)) * height_below > 0, hits)
+    assert 0.3 < hits.mean() < 0.7
+    mapped = pixels[hits] @ masks._ground_homography(camera, other, rays, normal, height_below).T
+    assert np.allclose(mapped[:, :2] / mapped[:, 2:], uv, atol=1e-6)
+    assert np.array_equal(mapped[:, 2] * np.sign(height_below) > 0, depth > 0)
+    assert (depth > 0).any() and (depth <= 0).any()  # the neighbour sees some of those ground points, not all
+
+
 def test_ground_agreement_needs_near_neighbours(reef):
     """Cameras 60 degrees apart see different ground hidden behind the colony: nothing is decided."""
     found = masks.ground_agreement(reef.images[::4], reef.cameras[::4], _ground(reef), TOY_TOP)

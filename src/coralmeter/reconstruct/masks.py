@@ -796,12 +796,14 @@ def ground_agreement(images: list[np.ndarray], cameras: list[Camera], ground: tu
     results = []
     for index, (camera, grey) in enumerate(zip(small, greys)):
         height, width = grey.shape
-        origins, directions = camera.pixel_rays()
-        along = directions @ normal
-        with np.errstate(divide="ignore", invalid="ignore"):
-            reach = (offset - origins @ normal) / along
-        hits = np.isfinite(reach) & (reach > 0)
-        points = origins + np.where(hits, reach, 0.0)[:, None] * directions
+        rows, columns = np.mgrid[0:height, 0:width].astype(np.float32)
+        # Through the ground plane a neighbour's photo maps onto this one by a homography: the
+        # ray through a pixel meets the ground in front of the camera where its direction's
+        # component along the normal has the sign of the plane's offset from the camera.
+        rays = _pixel_to_ray(camera)
+        height_below = offset - float(camera.position @ normal)
+        facing = normal @ rays
+        hits = (facing[0] * (columns + 0.5) + facing[1] * (rows + 0.5) + facing[2]) * height_below > 0
         mean, spread = _window_stats(cv2, grey)
         textured = spread > AGREEMENT_TEXTURE_MIN
         # Neighbours seen from the colony at a wide angle see other parts of the ground hidden
@@ -811,13 +813,17 @@ def ground_agreement(images: list[np.ndarray], cameras: list[Camera], ground: tu
         best = np.full((height, width), -np.inf, dtype=np.float32)
         seen = np.zeros((height, width), dtype=bool)
         for other in nearest:
-            uv, depth = small[other].project(points)
+            homography = _ground_homography(camera, small[other], rays, normal, height_below)
+            # the neighbour's z-depth of the ground point, up to the positive factor |normal . ray|
+            depth = (homography[2, 0] * (columns + 0.5) + homography[2, 1] * (rows + 0.5) + homography[2, 2]) * np.sign(height_below)
             valid = hits & (depth > 0)
             # remap's coordinates put a pixel's centre on its index; project's on index + 0.5
-            map_u = np.where(valid, uv[:, 0] - 0.5, -1e6).reshape(height, width).astype(np.float32)
-            map_v = np.where(valid, uv[:, 1] - 0.5, -1e6).reshape(height, width).astype(np.float32)
-            warped = cv2.remap(greys[other], map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
-                               borderValue=-1.0)
+            to_index = np.array([[1.0, 0.0, -0.5], [0.0, 1.0, -0.5], [0.0, 0.0, 1.0]])
+            from_index = np.array([[1.0, 0.0, 0.5], [0.0, 1.0, 0.5], [0.0, 0.0, 1.0]])
+            warped = cv2.warpPerspective(greys[other], to_index @ homography @ from_index, (width, height),
+                                         flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                                         borderMode=cv2.BORDER_CONSTANT, borderValue=-1.0)
+            warped[~valid] = -1.0
             inside = cv2.erode((warped >= 0).astype(np.uint8), np.ones((AGREEMENT_WINDOW, AGREEMENT_WINDOW), np.uint8)) > 0
             warped_mean, warped_spread = _window_stats(cv2, warped)
             product = cv2.boxFilter(grey * warped, -1, (AGREEMENT_WINDOW, AGREEMENT_WINDOW))
@@ -830,11 +836,44 @@ def ground_agreement(images: list[np.ndarray], cameras: list[Camera], ground: tu
         # verdicts are drawn in a little (not by the whole window: thin branches would go).
         on_ground = cv2.erode((textured & (best >= AGREEMENT_GROUND)).astype(np.uint8), erode) > 0
         raised = cv2.erode((textured & seen & (best < AGREEMENT_RAISED)).astype(np.uint8), erode) > 0
-        raised &= _through_cylinder(origins, directions, normal, offset, centre, radius, top).reshape(height, width)
+        candidate_rows, candidate_columns = np.nonzero(raised)
+        directions = np.c_[candidate_columns + 0.5, candidate_rows + 0.5, np.ones(len(candidate_rows))] @ rays.T
+        directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+        origins = np.broadcast_to(camera.position, directions.shape)
+        raised[candidate_rows, candidate_columns] = _through_cylinder(origins, directions, normal, offset, centre, radius, top)
         size = (cameras[index].width, cameras[index].height)
         results.append(tuple(cv2.resize(part.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST).astype(bool)
                              for part in (on_ground, raised)))
     return results
+
+
+def _pixel_to_ray(camera: Camera) -> np.ndarray:
+    """The 3x3 matrix taking a pixel's homogeneous coordinates (u, v, 1) to its ray's world direction (not unit).
+
+    The same rays as ``Camera.pixel_rays`` (which puts a pixel's centre at index + 0.5).
+    """
+    intrinsics_inverse = np.array([[1.0 / camera.fl_x, 0.0, -camera.cx / camera.fl_x],
+                                   [0.0, -1.0 / camera.fl_y, camera.cy / camera.fl_y],
+                                   [0.0, 0.0, -1.0]])
+    return camera.camera_to_world[:3, :3] @ intrinsics_inverse
+
+
+def _ground_homography(camera: Camera, other: Camera, rays: np.ndarray, normal: np.ndarray,
+                       height_below: float) -> np.ndarray:
+    """The homography taking a pixel of ``camera`` to the pixel of ``other`` that sees the same ground point.
+
+    A pixel's ray ``d`` meets the plane at ``o + h d / (n . d)`` (``h`` = ``height_below``, the
+    plane's offset from the camera along ``n``), so up to the factor ``1 / (n . d)`` the point
+    relative to the other camera is ``((o - o') n^T + h I) d``: a linear map of the pixel.
+    Its third output row is the other camera's z-depth times ``n . d`` (``project``'s depth).
+
+    Shape:
+        rays: (3, 3) of ``_pixel_to_ray(camera)``; normal: (3,); returns: (3, 3).
+    """
+    to_other = (np.outer(camera.position - other.position, normal) + height_below * np.eye(3)) @ rays
+    world_to_camera = other.world_to_camera[:3, :3]
+    projection = np.array([[other.fl_x, 0.0, -other.cx], [0.0, -other.fl_y, -other.cy], [0.0, 0.0, -1.0]])
+    return projection @ world_to_camera @ to_other
 
 
 def _angle(a: np.ndarray, b: np.ndarray) -> float:
