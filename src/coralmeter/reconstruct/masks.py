@@ -63,6 +63,11 @@ GRABCUT_MAX_SIDE = 1024
 """GrabCut runs on photos shrunk to this longer side (its cost grows with the pixels, its result barely)."""
 GRABCUT_ITERATIONS = 5
 """GrabCut's rounds (3 cost 30 % less, but lower the photo path's median mask IoU by 0.012 and raise its MAPE)."""
+GRABCUT_FINE_ITERATIONS = 2
+"""Of those, the last ones at full size; the others run at half size (at a quarter of the cost), on photos of at
+least ``GRABCUT_COARSE_MIN_PIXELS``."""
+GRABCUT_COARSE_MIN_PIXELS = 60_000
+"""Smaller photos (at GrabCut's size) run every round at full size."""
 COLOUR_NEIGHBOURS = 10
 """Colour neighbours that vote on whether a colony seed looks like background."""
 PROBABLE_COLONY_BAND = 1.0
@@ -246,18 +251,70 @@ def grabcut_mask(image: np.ndarray, foreground: np.ndarray, background: np.ndarr
     cv2 = _cv2()
     rgb = _rgb(image)
     height, width = rgb.shape[:2]
-    shrink = min(1.0, GRABCUT_MAX_SIDE / max(height, width))
-    if shrink < 1.0:
-        rgb = cv2.resize(rgb, (round(width * shrink), round(height * shrink)), interpolation=cv2.INTER_AREA)
-    small_height, small_width = rgb.shape[:2]
     if exclude is not None:
         # seeds on the card are not colony, whatever their height says
         foreground = _outside(foreground, exclude)
         probable = None if probable is None else _outside(probable, exclude)
+    shrink = min(1.0, GRABCUT_MAX_SIDE / max(height, width))
+    seeded = (foreground, background, probable, exclude, agreement)
+    labels = _grabcut_labels(cv2, rgb, shrink, *seeded)
+    if labels is None or _all_colony(cv2, labels):
+        if labels is None:
+            logger.warning("no colony seed falls inside the %dx%d photo: its mask is empty", width, height)
+        else:
+            logger.warning("colony seeds cover the whole %dx%d photo: its mask is full", width, height)
+        return np.full((height, width), labels is not None, dtype=bool)
+    working = _resized(cv2, rgb, shrink)
+    background_model, foreground_model = np.zeros((1, 65)), np.zeros((1, 65))
+    coarse = _grabcut_labels(cv2, rgb, shrink / 2, *seeded) if labels.size >= GRABCUT_COARSE_MIN_PIXELS else None
+    if coarse is not None and not _all_colony(cv2, coarse):
+        # The first rounds at half size (a quarter of the cost) learn the colour models and a rough
+        # cut; the last ones refine it at full size, where the seeds' own labels are kept.
+        cv2.grabCut(_resized(cv2, rgb, shrink / 2), coarse, None, background_model, foreground_model,
+                    GRABCUT_ITERATIONS - GRABCUT_FINE_ITERATIONS, cv2.GC_INIT_WITH_MASK)
+        rough = cv2.resize(coarse, labels.shape[::-1], interpolation=cv2.INTER_NEAREST)
+        undecided = (labels == cv2.GC_PR_FGD) | (labels == cv2.GC_PR_BGD)
+        labels[undecided] = np.where(np.isin(rough[undecided], (cv2.GC_FGD, cv2.GC_PR_FGD)), cv2.GC_PR_FGD,
+                                     cv2.GC_PR_BGD)
+        cv2.grabCut(working, labels, None, background_model, foreground_model, GRABCUT_FINE_ITERATIONS, cv2.GC_EVAL)
+    else:
+        cv2.grabCut(working, labels, None, background_model, foreground_model, GRABCUT_ITERATIONS,
+                    cv2.GC_INIT_WITH_MASK)
+    mask = ((labels == cv2.GC_FGD) | (labels == cv2.GC_PR_FGD)).astype(np.uint8)
+    if shrink < 1.0:
+        mask = cv2.resize(mask, (width, height), interpolation=cv2.INTER_NEAREST)
+    mask = _clean(cv2, mask.astype(bool))
+    return mask if exclude is None else mask & ~exclude
+
+
+def _all_colony(cv2, labels: np.ndarray) -> bool:
+    """Whether GrabCut's labels leave no pixel that may be background (the seeds cover the photo)."""
+    return not np.isin(labels, (cv2.GC_BGD, cv2.GC_PR_BGD)).any()
+
+
+def _resized(cv2, rgb: np.ndarray, shrink: float) -> np.ndarray:
+    """A photo shrunk by ``shrink`` (itself when 1)."""
+    if shrink >= 1.0:
+        return rgb
+    height, width = rgb.shape[:2]
+    return cv2.resize(rgb, (round(width * shrink), round(height * shrink)), interpolation=cv2.INTER_AREA)
+
+
+def _grabcut_labels(cv2, rgb: np.ndarray, shrink: float, foreground: np.ndarray, background: np.ndarray | None,
+                    probable: np.ndarray | None, exclude: np.ndarray | None,
+                    agreement: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray | None:
+    """GrabCut's starting labels for the photo shrunk by ``shrink``, as ``grabcut_mask`` describes them.
+
+    Returns None when no colony seed falls inside the photo.
+
+    Shape:
+        rgb: (H, W, 3) full size; returns: (h, w) uint8, GrabCut's label values.
+    """
+    rgb = _resized(cv2, rgb, shrink)
+    small_height, small_width = rgb.shape[:2]
     seeds = _pixels(foreground, shrink, small_height, small_width)
     if len(seeds) == 0:
-        logger.warning("no colony seed falls inside the %dx%d photo: its mask is empty", width, height)
-        return np.zeros((height, width), dtype=bool)
+        return None
     maybe = _pixels(np.empty((0, 2)) if probable is None else probable, shrink, small_height, small_width)
     on_ground = raised = None
     if agreement is not None:
@@ -305,16 +362,7 @@ def grabcut_mask(image: np.ndarray, foreground: np.ndarray, background: np.ndarr
                                   np.concatenate([negatives, np.c_[ground_columns, ground_rows]]))
         labels[rows, columns] = np.where(doubtful, cv2.GC_PR_FGD, cv2.GC_FGD)
     labels[sure[:, 1], sure[:, 0]] = cv2.GC_FGD
-    if not np.isin(labels, (cv2.GC_BGD, cv2.GC_PR_BGD)).any():
-        logger.warning("colony seeds cover the whole %dx%d photo: its mask is full", width, height)
-        return np.ones((height, width), dtype=bool)
-    background_model, foreground_model = np.zeros((1, 65)), np.zeros((1, 65))
-    cv2.grabCut(rgb, labels, None, background_model, foreground_model, GRABCUT_ITERATIONS, cv2.GC_INIT_WITH_MASK)
-    mask = ((labels == cv2.GC_FGD) | (labels == cv2.GC_PR_FGD)).astype(np.uint8)
-    if shrink < 1.0:
-        mask = cv2.resize(mask, (width, height), interpolation=cv2.INTER_NEAREST)
-    mask = _clean(cv2, mask.astype(bool))
-    return mask if exclude is None else mask & ~exclude
+    return labels
 
 
 def _at_size(cv2, exclude: np.ndarray, width: int, height: int) -> np.ndarray:
