@@ -168,3 +168,49 @@ def test_the_shipped_photo_model_reads_photo_path_clouds_and_is_calibrated_for_u
     assert recipe.descriptors == load_model(default_checkpoint()).recipe.descriptors
     assert model.calibrated and model.novelty is not None and len(model.novelty.reference) >= 100
     assert model.calibration == model.novelty.scale
+
+
+def test_turned_frames_keep_the_colony_and_change_only_its_box():
+    """A flat square slab turned by 45° about the vertical: its box grows by √2, a quarter turn gives it back;
+    each point's depth along each turned camera is the depth along the camera it was turned from."""
+    from coralmeter.inference import turned_frame
+    from coralmeter.io.scene import Camera, Frame, Scene
+    from coralmeter.render.cameras import look_at
+
+    grid = np.stack(np.meshgrid(np.linspace(-0.5, 0.5, 41), np.linspace(-0.5, 0.5, 41)), -1).reshape(-1, 2)
+    points = np.c_[grid, np.zeros(len(grid))]
+    cloud = PointCloud(points=points, confidence=np.ones(len(points)), centre=np.zeros(3), scale=1.0, meta={})
+    camera = Camera(width=64, height=48, fl_x=50.0, fl_y=50.0, cx=32.0, cy=24.0,
+                    camera_to_world=look_at(np.array([3.0, 1.0, 2.0]), np.zeros(3)))
+    scene = Scene(root=None, frames=[Frame(camera=camera)])
+    eighth, turned_scene = turned_frame(cloud, scene, 45.0)
+    assert eighth.scale == pytest.approx(np.sqrt(2.0), rel=1e-3)
+    assert turned_frame(cloud, scene, 90.0)[0].scale == pytest.approx(1.0, rel=1e-6)
+    _, before = camera.project(points)
+    _, after = turned_scene.frames[0].camera.project(eighth.points.astype(np.float64))
+    assert np.allclose(before, after, atol=1e-5)
+
+
+def test_predictions_averaged_over_turned_frames_keep_the_scene_s_scale(tmp_path):
+    """One turn is the prediction as it was; more turns average frames whose box differs, each brought back to
+    the scene's own box, so a cloud that fills its box alike in every frame (a ball) barely moves; the number of
+    turns travels with the weights."""
+    rng = np.random.default_rng(1)
+    ball = rng.normal(size=(3000, 3))
+    ball /= np.linalg.norm(ball, axis=1, keepdims=True)
+    from coralmeter.extract.base import robust_bounds
+
+    centre, scale, _ = robust_bounds(ball)
+    cloud = PointCloud(points=ball, confidence=np.ones(len(ball)), centre=centre, scale=scale,
+                       meta={"extractor": "depth", "settings": {"noise": True, "selection": "all"}})
+    model = _model()
+    one = predict_cloud(model, cloud)
+    assert one == predict_cloud(_model(), cloud)
+    model.turns = 3
+    three = predict_cloud(model, cloud)
+    assert three.volume == pytest.approx(one.volume, rel=0.05) and three.volume != one.volume
+    assert np.isfinite(three.volume_std) and three.embedding.tolist() == one.embedding.tolist()
+    export_weights(model, tmp_path / "turned.pt")
+    assert load_model(tmp_path / "turned.pt").turns == 3
+    export_weights(_model(), tmp_path / "plain.pt")
+    assert load_model(tmp_path / "plain.pt").turns == 1
