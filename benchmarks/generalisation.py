@@ -69,8 +69,6 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sets", nargs="+", required=True, help="evaluation datasets: DIR, NAME=DIR or DIR:SPLIT")
     parser.add_argument("--model", nargs="*", default=[], help="checkpoints: PATH or LABEL=PATH")
-    parser.add_argument("--turns", nargs="*", default=[], metavar="LABEL=N",
-                        help="a model's predictions averaged over N frames turned about the vertical (its file's own by default)")
     parser.add_argument("--baseline", nargs="*", default=[],
                         help="geometric baselines (coralmeter baseline): NAME or NAME:option=value,...")
     parser.add_argument("--out", type=Path, required=True)
@@ -91,7 +89,6 @@ def main() -> None:
         name, _, given = item.partition(":")
         options = {k: float(v) for k, v in (pair.split("=") for pair in given.split(",") if pair)}
         columns.append((name, (name, options)))
-    turns = {label: int(count) for label, _, count in (item.partition("=") for item in args.turns)}
     results: dict[str, dict[str, list[dict]]] = {}
     sets = []
     for item in args.sets:
@@ -107,9 +104,7 @@ def main() -> None:
             path = args.out / label / name / "predictions.csv"
             if not path.is_file():
                 if isinstance(what, Path):
-                    if model is None:
-                        model = load_model(what)
-                        model.turns = turns.get(label, model.turns)
+                    model = model or load_model(what)
                     rows = predict_split(model, root, split, progress=True)
                 else:
                     from coralmeter.baselines import baseline_split

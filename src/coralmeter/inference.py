@@ -66,8 +66,6 @@ class LoadedModel:
         train_config: the resolved training config, as a dict.
         novelty: the reference set and σ widening for unlike inputs (``coralmeter calibrate``);
             None: σ is the network's times ``calibration``.
-        turns: frames a prediction averages, turned about the vertical by 90°/turns each
-            (:func:`predict_cloud`); 1: the scene's own frame only.
     """
 
     network: torch.nn.Module
@@ -79,21 +77,17 @@ class LoadedModel:
     trained_on: dict[str, Any] = field(default_factory=dict)
     train_config: dict[str, Any] = field(default_factory=dict)
     novelty: Novelty | None = None
-    turns: int = 1
 
 
 def model_record(settings: ModelSettings, recipe: InputRecipe, target_prior: dict[str, float],
                  calibration: dict[str, float] | None = None, trained_on: dict[str, Any] | None = None,
-                 train_config: dict[str, Any] | None = None, novelty: Novelty | None = None,
-                 turns: int = 1) -> dict[str, Any]:
+                 train_config: dict[str, Any] | None = None, novelty: Novelty | None = None) -> dict[str, Any]:
     """What every model file carries beside the weights (``calibration`` None = not yet fitted)."""
     record = {"model": dataclasses.asdict(settings), "recipe": recipe.to_dict(), "target_prior": dict(target_prior),
               "calibration": None if calibration is None else dict(calibration),
               "trained_on": dict(trained_on or {}), "train_config": dict(train_config or {})}
     if novelty is not None:
         record["novelty"] = novelty.to_dict()
-    if turns != 1:
-        record["turns"] = int(turns)
     return record
 
 
@@ -171,14 +165,11 @@ def load_model(path: str | Path | None = None) -> LoadedModel:
     if isinstance(record.get("novelty"), dict) and novelty is None:
         log.warning("%s has a σ widening of another version: σ is not widened for unlike inputs (rerun 'coralmeter "
                     "calibrate')", path)
-    turns = record.get("turns", 1)
-    if not isinstance(turns, int) or isinstance(turns, bool) or turns < 1:
-        raise CoralmeterError(f"{path} records turns={turns!r}, not a positive whole number: the file is damaged or was edited")
     return LoadedModel(network=network, settings=settings, recipe=recipe,
                        calibration={t: float((calibration or {}).get(t, 1.0)) for t in TARGETS},
                        calibrated=calibration is not None, source=str(path),
                        trained_on=dict(record.get("trained_on", {})), train_config=dict(record.get("train_config", {})),
-                       novelty=novelty, turns=turns)
+                       novelty=novelty)
 
 
 def export_weights(model: LoadedModel, path: str | Path) -> None:
@@ -187,7 +178,7 @@ def export_weights(model: LoadedModel, path: str | Path) -> None:
         "format": WEIGHTS_FORMAT,
         **model_record(model.settings, model.recipe, model.network.target_prior(),
                        model.calibration if model.calibrated else None, model.trained_on, model.train_config,
-                       model.novelty, model.turns),
+                       model.novelty),
         "state_dict": dict(model.network.state_dict()),
     }
     with atomic_path(path) as tmp:
@@ -236,28 +227,6 @@ def capture_geometry(scene: Scene | str | Path | None, centre: np.ndarray) -> tu
     return len(scene.frames), one_sidedness(positions, centre)
 
 
-def turned_frame(cloud: PointCloud, scene: Scene | None, angle_deg: float) -> tuple[PointCloud, Scene | None]:
-    """The cloud and scene seen in a frame turned by ``angle_deg`` about the vertical (+Z).
-
-    The colony is the same; its axis-aligned box, and so the cloud's robust centre and scale,
-    are those of the turned points (the outliers are the same: the test uses distances alone).
-    """
-    from coralmeter.extract.base import robust_bounds
-
-    angle = np.radians(angle_deg)
-    turn = np.eye(4)
-    turn[:2, :2] = [[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]]
-    points = (cloud.points.astype(np.float64) @ turn[:3, :3].T).astype(np.float32)
-    centre, scale, _ = robust_bounds(points, confidence=cloud.confidence)
-    turned = PointCloud(points=points, confidence=cloud.confidence, centre=centre, scale=scale,
-                        meta={**cloud.meta, "turned_deg": angle_deg})
-    if scene is None:
-        return turned, None
-    frames = [dataclasses.replace(frame, camera=dataclasses.replace(frame.camera, camera_to_world=turn @ frame.camera.camera_to_world))
-              for frame in scene.frames]
-    return turned, dataclasses.replace(scene, frames=frames)
-
-
 @torch.no_grad()
 def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: int = 0,
                   calibrated: bool = True, scene: Scene | str | Path | None = None,
@@ -267,8 +236,7 @@ def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: 
     Args:
         model: a loaded model.
         cloud: the coral's cloud, made as the model's recipe says.
-        passes: forward passes (each a random subset of the points and one of the 8 symmetries), per
-            frame of ``model.turns``.
+        passes: forward passes (each a random subset of the points and one of the 8 symmetries).
         seed: seed of the subsets.
         calibrated: scale σ by the model's calibration factors.
         scene: the scene the cloud came from (needed by models that read silhouettes).
@@ -278,46 +246,25 @@ def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: 
     (fit on the validation split) scales the standard deviation — or, for a model with a σ
     widening (:mod:`coralmeter.novelty`), σ grows with how unlike the training set the input is.
     """
+    points, confidence = model_points(cloud)
     rng = np.random.default_rng(seed)
     recipe = model.recipe
-    if model.turns > 1 and isinstance(scene, (str, Path)):
-        from coralmeter.io.scene import load_scene
-
-        scene = load_scene(scene)
-    mus: dict[str, list[np.ndarray]] = {target: [] for target in TARGETS}
-    variances: dict[str, list[np.ndarray]] = {target: [] for target in TARGETS}
-    for turn in range(model.turns):
-        # Turn 0 is the scene's own frame: its descriptors (cached) and embedding are what the
-        # novelty reads. The others see the colony in a frame turned about the vertical, whose
-        # box (and so the normalisation) differs; their outputs are brought to turn 0's scale.
-        turned, turned_scene = (cloud, scene) if turn == 0 else turned_frame(cloud, scene, 90.0 * turn / model.turns)
-        points, confidence = model_points(turned)
-        batch = np.stack([
-            symmetry_transform(cloud_to_input(points, confidence, recipe.n_points, rng, recipe.use_confidence), code % 8)
-            for code in range(passes)
-        ])
-        turned_descriptors = model_descriptors(model.settings, turned, turned_scene, cache if turn == 0 else None)
-        if turn == 0:
-            descriptors = turned_descriptors
-            outside = 0 if descriptors is None else model.network.descriptors_out_of_range(torch.from_numpy(descriptors))
-        if turned_descriptors is not None:
-            turned_descriptors = torch.from_numpy(np.repeat(turned_descriptors[None], passes, axis=0))
-        outputs, features = model.network(torch.from_numpy(batch), turned_descriptors, with_features=True)
-        if turn == 0:
-            head_inputs = features
-        for target, power in (("volume", 3), ("surface_area", 2)):
-            mu, log_var = (t.double().numpy() for t in outputs[target])
-            factor = (turned.scale / cloud.scale) ** power
-            mus[target].append(mu * factor)
-            variances[target].append(np.exp(log_var) * factor**2)
+    batch = np.stack([
+        symmetry_transform(cloud_to_input(points, confidence, recipe.n_points, rng, recipe.use_confidence), code % 8)
+        for code in range(passes)
+    ])
+    descriptors = model_descriptors(model.settings, cloud, scene, cache)
+    outside = 0
     if descriptors is not None:
+        outside = model.network.descriptors_out_of_range(torch.from_numpy(descriptors))
         descriptors = torch.from_numpy(np.repeat(descriptors[None], passes, axis=0))
+    outputs, head_inputs = model.network(torch.from_numpy(batch), descriptors, with_features=True)
     embedding = np.concatenate([head_inputs[t].double().mean(dim=0).numpy() for t in TARGETS])
     values: dict[str, float] = {}
     network_std: dict[str, float] = {}
     for target in TARGETS:
-        mu, variance = np.concatenate(mus[target]), np.concatenate(variances[target])
-        network_std[target] = float(np.sqrt(variance.mean() + mu.var()))
+        mu, log_var = (t.double().numpy() for t in outputs[target])
+        network_std[target] = float(np.sqrt(np.exp(log_var).mean() + mu.var()))
         values[target] = float(mu.mean())
         values[f"{target}_std"] = network_std[target] * (model.calibration[target] if calibrated else 1.0)
     novelty = None
