@@ -257,20 +257,21 @@ def grabcut_mask(image: np.ndarray, foreground: np.ndarray, background: np.ndarr
         probable = None if probable is None else _outside(probable, exclude)
     shrink = min(1.0, GRABCUT_MAX_SIDE / max(height, width))
     seeded = (foreground, background, probable, exclude, agreement)
-    labels = _grabcut_labels(cv2, rgb, shrink, *seeded)
+    working = _resized(cv2, rgb, shrink)
+    labels = _grabcut_labels(cv2, working, shrink, *seeded)
     if labels is None or _all_colony(cv2, labels):
         if labels is None:
             logger.warning("no colony seed falls inside the %dx%d photo: its mask is empty", width, height)
         else:
             logger.warning("colony seeds cover the whole %dx%d photo: its mask is full", width, height)
         return np.full((height, width), labels is not None, dtype=bool)
-    working = _resized(cv2, rgb, shrink)
     background_model, foreground_model = np.zeros((1, 65)), np.zeros((1, 65))
-    coarse = _grabcut_labels(cv2, rgb, shrink / 2, *seeded) if labels.size >= GRABCUT_COARSE_MIN_PIXELS else None
+    half = _resized(cv2, rgb, shrink / 2) if labels.size >= GRABCUT_COARSE_MIN_PIXELS else None
+    coarse = None if half is None else _grabcut_labels(cv2, half, shrink / 2, *seeded)
     if coarse is not None and not _all_colony(cv2, coarse):
         # The first rounds at half size (a quarter of the cost) learn the colour models and a rough
         # cut; the last ones refine it at full size, where the seeds' own labels are kept.
-        cv2.grabCut(_resized(cv2, rgb, shrink / 2), coarse, None, background_model, foreground_model,
+        cv2.grabCut(half, coarse, None, background_model, foreground_model,
                     GRABCUT_ITERATIONS - GRABCUT_FINE_ITERATIONS, cv2.GC_INIT_WITH_MASK)
         rough = cv2.resize(coarse, labels.shape[::-1], interpolation=cv2.INTER_NEAREST)
         undecided = (labels == cv2.GC_PR_FGD) | (labels == cv2.GC_PR_BGD)
@@ -303,14 +304,14 @@ def _resized(cv2, rgb: np.ndarray, shrink: float) -> np.ndarray:
 def _grabcut_labels(cv2, rgb: np.ndarray, shrink: float, foreground: np.ndarray, background: np.ndarray | None,
                     probable: np.ndarray | None, exclude: np.ndarray | None,
                     agreement: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray | None:
-    """GrabCut's starting labels for the photo shrunk by ``shrink``, as ``grabcut_mask`` describes them.
+    """GrabCut's starting labels for the photo shrunk by ``shrink`` (``rgb``, at that size), as ``grabcut_mask``
+    describes them; the seeds are in full-size pixels.
 
     Returns None when no colony seed falls inside the photo.
 
     Shape:
-        rgb: (H, W, 3) full size; returns: (h, w) uint8, GrabCut's label values.
+        rgb: (h, w, 3); returns: (h, w) uint8, GrabCut's label values.
     """
-    rgb = _resized(cv2, rgb, shrink)
     small_height, small_width = rgb.shape[:2]
     seeds = _pixels(foreground, shrink, small_height, small_width)
     if len(seeds) == 0:
@@ -848,10 +849,11 @@ def ground_agreement(images: list[np.ndarray], cameras: list[Camera], ground: tu
         # Through the ground plane a neighbour's photo maps onto this one by a homography: the
         # ray through a pixel meets the ground in front of the camera where its direction's
         # component along the normal has the sign of the plane's offset from the camera.
-        rays = _pixel_to_ray(camera)
+        # Pixel indices throughout: a pixel's centre is its index + 0.5 for the rays, its index for warpPerspective.
+        rays = _pixel_to_ray(camera) @ _FROM_INDEX
         height_below = offset - float(camera.position @ normal)
         facing = normal @ rays
-        hits = (facing[0] * (columns + 0.5) + facing[1] * (rows + 0.5) + facing[2]) * height_below > 0
+        hits = (facing[0] * columns + facing[1] * rows + facing[2]) * height_below > 0
         mean, spread = _window_stats(cv2, grey)
         textured = spread > AGREEMENT_TEXTURE_MIN
         # Neighbours seen from the colony at a wide angle see other parts of the ground hidden
@@ -863,12 +865,9 @@ def ground_agreement(images: list[np.ndarray], cameras: list[Camera], ground: tu
         for other in nearest:
             homography = _ground_homography(camera, small[other], rays, normal, height_below)
             # the neighbour's z-depth of the ground point, up to the positive factor |normal . ray|
-            depth = (homography[2, 0] * (columns + 0.5) + homography[2, 1] * (rows + 0.5) + homography[2, 2]) * np.sign(height_below)
+            depth = (homography[2, 0] * columns + homography[2, 1] * rows + homography[2, 2]) * np.sign(height_below)
             valid = hits & (depth > 0)
-            # remap's coordinates put a pixel's centre on its index; project's on index + 0.5
-            to_index = np.array([[1.0, 0.0, -0.5], [0.0, 1.0, -0.5], [0.0, 0.0, 1.0]])
-            from_index = np.array([[1.0, 0.0, 0.5], [0.0, 1.0, 0.5], [0.0, 0.0, 1.0]])
-            warped = cv2.warpPerspective(greys[other], to_index @ homography @ from_index, (width, height),
+            warped = cv2.warpPerspective(greys[other], _TO_INDEX @ homography, (width, height),
                                          flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                                          borderMode=cv2.BORDER_CONSTANT, borderValue=-1.0)
             warped[~valid] = -1.0
@@ -893,6 +892,11 @@ def ground_agreement(images: list[np.ndarray], cameras: list[Camera], ground: tu
         results.append(tuple(cv2.resize(part.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST).astype(bool)
                              for part in (on_ground, raised)))
     return results
+
+
+_FROM_INDEX = np.array([[1.0, 0.0, 0.5], [0.0, 1.0, 0.5], [0.0, 0.0, 1.0]])
+"""A pixel's index (column, row, 1) to its centre's (u, v, 1), ``Camera.project``'s pixel coordinates."""
+_TO_INDEX = np.linalg.inv(_FROM_INDEX)
 
 
 def _pixel_to_ray(camera: Camera) -> np.ndarray:
