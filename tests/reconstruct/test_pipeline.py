@@ -307,3 +307,65 @@ def test_transforms_json_cameras_are_scaled_to_the_photos_and_another_aspect_ref
                                               r"but the photo is 160x120, another aspect ratio"):
         reconstruct(tmp_path / "photos", tmp_path / "other_scene",
                     ReconstructOptions(cameras=tmp_path / "other" / "transforms.json", masks=tmp_path / "masks"))
+
+
+def _registration(ground: bool, registered: int = 8, first_octave: int = 0):
+    """A fake SfM result: 8 cameras in a ring above the origin, 600 points on a column there and, with ``ground``,
+    300 more on a flat floor around its foot."""
+    from coralmeter.io.scene import Camera
+    from coralmeter.reconstruct.sfm import SfmResult
+    from coralmeter.render.cameras import look_at
+
+    rng = np.random.default_rng(1)
+    cameras = []
+    for index in range(8):
+        azimuth = 2 * np.pi * index / 8
+        eye = 2.5 * np.array([np.cos(azimuth) * np.cos(0.5), np.sin(azimuth) * np.cos(0.5), np.sin(0.5)])
+        cameras.append(Camera(160, 120, 150.0, 150.0, 80.0, 60.0, look_at(eye, np.zeros(3))) if index < registered
+                       else None)
+    around = rng.uniform(0.0, 2 * np.pi, 600)  # a tall column's surface: no flat slice holds 5 % of it
+    points = np.c_[0.1 * np.cos(around), 0.1 * np.sin(around), rng.uniform(-0.3, 2.0, 600)]
+    if ground:
+        floor = np.c_[rng.uniform(-1.2, 1.2, (300, 2)), np.full(300, -0.3)]
+        points = np.concatenate([points, floor])
+    report = {"first_octave": first_octave, "models_tried": [{"first_octave": first_octave}],
+              "seconds": {"features_and_matching": 1.0, "mapping": 1.0}}
+    return SfmResult(cameras=cameras, distortion=[(0.0,) * 4] * 8, points=points, report=report)
+
+
+@pytest.mark.parametrize(("case", "calls", "kept"), [
+    ("no ground", 2, "doubled"),
+    ("ground", 1, "first"),
+    ("masks given", 1, "first"),
+    ("upsample never", 1, "first"),
+    ("doubled registers fewer", 2, "first"),
+    ("doubled refused", 2, "first"),
+])
+def test_sift_runs_again_on_photos_doubled_when_a_natural_background_shows_no_ground(tmp_path, monkeypatch, case,
+                                                                                      calls, kept):
+    from coralmeter.reconstruct import pipeline
+
+    first = _registration(ground=case == "ground")
+    doubled = _registration(ground=True, registered=5 if case == "doubled registers fewer" else 8, first_octave=-1)
+    seen = []
+
+    def fake_sfm(image_dir, names, intrinsics, work_dir, options, mask_dir=None):
+        seen.append(options.upsample)
+        if len(seen) == 1:
+            return first
+        if case == "doubled refused":
+            raise CoralmeterError("structure from motion registered no usable model")
+        return doubled
+
+    monkeypatch.setattr(pipeline, "run_sfm", fake_sfm)
+    names = [f"{index:03d}.png" for index in range(8)]
+    images = [np.zeros((120, 160, 3), np.uint8)] * 8
+    masks = [np.ones((120, 160), bool)] * 8 if case == "masks given" else None
+    options = ReconstructOptions(sfm=SfmOptions(upsample="never" if case == "upsample never" else "auto"))
+    result = pipeline._run_sfm(tmp_path, names, images, [None] * 8, masks, options)
+    assert len(seen) == calls and seen[1:] == ["always"] * (calls - 1)
+    assert result is (doubled if kept == "doubled" else first)
+    if kept == "doubled":
+        assert result.report["doubled_for_ground"] is True
+        assert [model["first_octave"] for model in result.report["models_tried"]] == [0, -1]
+        assert result.report["seconds"] == {"features_and_matching": 2.0, "mapping": 2.0}

@@ -14,7 +14,7 @@ import json
 import logging
 import tempfile
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -422,6 +422,8 @@ def _with_sparse_points(given: SfmResult, found: SfmResult) -> None:
 
 def _run_sfm(scratch: Path, names: list[str], images: list[np.ndarray], intrinsics: list[Intrinsics | None],
              masks: list[np.ndarray] | None, options: ReconstructOptions) -> SfmResult:
+    """Structure from motion; on a natural background (no masks yet), again on photos doubled when SIFT on the
+    photos as they are finds no ground plane: smooth sand gives it few points, and the masks need the ground's."""
     image_dir = scratch / "images"
     image_dir.mkdir()
     for name, image in zip(names, images):
@@ -432,7 +434,39 @@ def _run_sfm(scratch: Path, names: list[str], images: list[np.ndarray], intrinsi
         mask_dir.mkdir()
         for name, mask in zip(names, masks):
             Image.fromarray(mask.astype(np.uint8) * np.uint8(255)).save(mask_dir / f"{name}.png")
-    return run_sfm(image_dir, names, intrinsics, scratch / "colmap", options.sfm, mask_dir=mask_dir)
+    result = run_sfm(image_dir, names, intrinsics, scratch / "colmap", options.sfm, mask_dir=mask_dir)
+    if masks is not None or options.sfm.upsample != "auto" or result.report.get("first_octave") != 0 \
+            or _has_ground(result):
+        return result
+    logger.info("no ground plane among the %d sparse points of SIFT on the photos as they are: again on photos "
+                "doubled in size", len(result.points))
+    try:
+        doubled = run_sfm(image_dir, names, intrinsics, scratch / "colmap_doubled",
+                          replace(options.sfm, upsample="always"))
+    except CoralmeterError as error:
+        logger.info("SIFT on photos doubled registered no usable model (%s): the first model is kept", error)
+        return result
+    if doubled.registered < result.registered:
+        return result
+    doubled.report["models_tried"] = result.report["models_tried"] + doubled.report["models_tried"]
+    doubled.report["doubled_for_ground"] = True
+    for step, seconds in result.report["seconds"].items():
+        doubled.report["seconds"][step] += seconds
+    return doubled
+
+
+def _has_ground(result: SfmResult) -> bool:
+    """Whether a registration's sparse points hold a ground plane (in the scene's axes, as the masks see them)."""
+    from coralmeter.reconstruct.masks import ground_plane
+
+    keep = [camera for camera in result.cameras if camera is not None]
+    if len(keep) < 2 or not len(result.points):
+        return False
+    cameras, points, _ = align_to_scene(keep, result.points)
+    try:
+        return ground_plane(points, cameras) is not None
+    except CoralmeterError:  # the optical axes are parallel: there is no ground to find either
+        return False
 
 
 def _transforms_cameras(path: Path, names: list[str], images: list[np.ndarray],
