@@ -309,9 +309,9 @@ def test_transforms_json_cameras_are_scaled_to_the_photos_and_another_aspect_ref
                     ReconstructOptions(cameras=tmp_path / "other" / "transforms.json", masks=tmp_path / "masks"))
 
 
-def _registration(ground: bool, registered: int = 8, first_octave: int = 0):
-    """A fake SfM result: 8 cameras in a ring above the origin, 600 points on a column there and, with ``ground``,
-    300 more on a flat floor around its foot."""
+def _registration(ground: int, registered: int = 8, first_octave: int = 0):
+    """A fake SfM result: 8 cameras in a ring above the origin, 600 points on a column there and ``ground`` more
+    on a flat floor around its foot."""
     from coralmeter.io.scene import Camera
     from coralmeter.reconstruct.sfm import SfmResult
     from coralmeter.render.cameras import look_at
@@ -326,7 +326,7 @@ def _registration(ground: bool, registered: int = 8, first_octave: int = 0):
     around = rng.uniform(0.0, 2 * np.pi, 600)  # a tall column's surface: no flat slice holds 5 % of it
     points = np.c_[0.1 * np.cos(around), 0.1 * np.sin(around), rng.uniform(-0.3, 2.0, 600)]
     if ground:
-        floor = np.c_[rng.uniform(-1.2, 1.2, (300, 2)), np.full(300, -0.3)]
+        floor = np.c_[rng.uniform(-1.2, 1.2, (ground, 2)), np.full(ground, -0.3)]
         points = np.concatenate([points, floor])
     report = {"first_octave": first_octave, "models_tried": [{"first_octave": first_octave}],
               "seconds": {"features_and_matching": 1.0, "mapping": 1.0}}
@@ -335,6 +335,7 @@ def _registration(ground: bool, registered: int = 8, first_octave: int = 0):
 
 @pytest.mark.parametrize(("case", "calls", "kept"), [
     ("no ground", 2, "doubled"),
+    ("too little ground", 2, "doubled"),  # a plane, but of 100 of 700 points: a slice of a colony can be one
     ("ground", 1, "first"),
     ("masks given", 1, "first"),
     ("upsample never", 1, "first"),
@@ -345,8 +346,8 @@ def test_sift_runs_again_on_photos_doubled_when_a_natural_background_shows_no_gr
                                                                                       calls, kept):
     from coralmeter.reconstruct import pipeline
 
-    first = _registration(ground=case == "ground")
-    doubled = _registration(ground=True, registered=5 if case == "doubled registers fewer" else 8, first_octave=-1)
+    first = _registration(ground={"ground": 300, "too little ground": 100}.get(case, 0))
+    doubled = _registration(ground=300, registered=5 if case == "doubled registers fewer" else 8, first_octave=-1)
     seen = []
 
     def fake_sfm(image_dir, names, intrinsics, work_dir, options, mask_dir=None):

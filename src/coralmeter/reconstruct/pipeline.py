@@ -35,6 +35,10 @@ RECONSTRUCT_KEY = "coralmeter_reconstruct"
 
 STEREO_PRESETS: tuple[str, ...] = ("default", "fast")
 
+GROUND_SHARE_FOR_MASKS = 0.2
+"""On a natural background, SfM's points must lie this share on a ground plane for the masks to find the ground;
+fewer, and SIFT runs again on photos doubled in size (smooth sand gives the photos as they are few features)."""
+
 ASPECT_TOLERANCE = 0.01
 """Given cameras (--colmap-model, --cameras) whose width/height differs from their photo's by more than this
 relative share are refused: they were made from other photos."""
@@ -456,7 +460,8 @@ def _run_sfm(scratch: Path, names: list[str], images: list[np.ndarray], intrinsi
 
 
 def _has_ground(result: SfmResult) -> bool:
-    """Whether a registration's sparse points hold a ground plane (in the scene's axes, as the masks see them)."""
+    """Whether a registration's sparse points hold a ground plane with at least ``GROUND_SHARE_FOR_MASKS`` of them
+    on it (in the scene's axes, as the masks see them): a plane through a few of the colony's points is no ground."""
     from coralmeter.reconstruct.masks import ground_plane
 
     keep = [camera for camera in result.cameras if camera is not None]
@@ -464,9 +469,14 @@ def _has_ground(result: SfmResult) -> bool:
         return False
     cameras, points, _ = align_to_scene(keep, result.points)
     try:
-        return ground_plane(points, cameras) is not None
+        ground = ground_plane(points, cameras)
     except CoralmeterError:  # the optical axes are parallel: there is no ground to find either
         return False
+    if ground is None:
+        return False
+    normal, offset, margin = ground
+    on_ground = np.abs(points @ normal - offset) <= margin
+    return float(on_ground.mean()) >= GROUND_SHARE_FOR_MASKS
 
 
 def _transforms_cameras(path: Path, names: list[str], images: list[np.ndarray],
