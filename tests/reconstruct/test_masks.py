@@ -182,6 +182,28 @@ def test_masks_leave_out_what_is_known_not_to_be_colony(scene, seabed):
     assert iou(found[1], scene.truths[1]) >= 0.85
 
 
+def test_colour_veto_reopens_background_coloured_probable_colony():
+    """Probable colony coloured like the sure background all about it (water in a fan's gaps) becomes probable
+    background; probable colony coloured like the sure colony stays, and sure labels are untouched."""
+    import cv2
+
+    rng = np.random.default_rng(0)
+    pink, teal = np.array([200, 120, 150]), np.array([60, 130, 140])
+    rgb = np.empty((60, 80, 3))
+    rgb[:, :40], rgb[:, 40:] = pink, teal
+    rgb = np.clip(rgb + rng.normal(0, 8, rgb.shape), 0, 255).astype(np.uint8)
+    labels = np.full((60, 80), cv2.GC_PR_FGD, np.uint8)
+    labels[:10, :40] = cv2.GC_FGD  # sure colony: pink
+    labels[50:, 40:] = cv2.GC_BGD  # sure background: teal
+    before = labels.copy()
+    masks._veto_background_coloured(cv2, rgb, labels)
+    probable = before == cv2.GC_PR_FGD
+    assert (labels[:, :40][probable[:, :40]] == cv2.GC_PR_FGD).all()
+    # a window's width off the pink, every teal pixel is vetoed
+    assert (labels[:, 40 + masks.VETO_WINDOW:][probable[:, 40 + masks.VETO_WINDOW:]] == cv2.GC_PR_BGD).all()
+    assert (labels[~probable] == before[~probable]).all()
+
+
 def test_grabcut_mask_without_seeds_is_empty(seabed):
     assert not grabcut_mask(seabed[0], np.array([[-5.0, 3.0], [1e6, 1e6]])).any()
 

@@ -68,6 +68,12 @@ GRABCUT_FINE_ITERATIONS = 2
 least ``GRABCUT_COARSE_MIN_PIXELS``."""
 GRABCUT_COARSE_MIN_PIXELS = 60_000
 """Smaller photos (at GrabCut's size) run every round at full size."""
+COLOUR_VETO = True
+"""GrabCut's probable colony coloured like its sure background is taken for background."""
+VETO_WINDOW = 7
+"""Side, pixels at GrabCut's size, of the window whose share of background votes the veto weighs..."""
+VETO_SHARE = 0.7
+"""...and the share above which a background-coloured probable colony pixel is vetoed."""
 COLOUR_NEIGHBOURS = 10
 """Colour neighbours that vote on whether a colony seed looks like background."""
 PROBABLE_COLONY_BAND = 1.0
@@ -281,11 +287,39 @@ def grabcut_mask(image: np.ndarray, foreground: np.ndarray, background: np.ndarr
     else:
         cv2.grabCut(working, labels, None, background_model, foreground_model, GRABCUT_ITERATIONS,
                     cv2.GC_INIT_WITH_MASK)
+    if COLOUR_VETO:
+        _veto_background_coloured(cv2, working, labels)
     mask = ((labels == cv2.GC_FGD) | (labels == cv2.GC_PR_FGD)).astype(np.uint8)
     if shrink < 1.0:
         mask = cv2.resize(mask, (width, height), interpolation=cv2.INTER_NEAREST)
     mask = _clean(cv2, mask.astype(bool))
     return mask if exclude is None else mask & ~exclude
+
+
+def _veto_background_coloured(cv2, rgb: np.ndarray, labels: np.ndarray) -> None:
+    """Turn GrabCut's probable colony coloured more like its sure background than its sure colony into background.
+
+    GrabCut's smoothness closes the gaps of a lattice (a fan's mesh seen against open water, where
+    no point or ground shows): the colours alone, voted by nearest neighbours, reopen them. A
+    pixel is vetoed when it votes background and so do most pixels about it
+    (``VETO_WINDOW``, ``VETO_SHARE``): a colony's own texture votes background in specks.
+
+    Shape:
+        rgb: (h, w, 3) at the labels' size; labels: (h, w) uint8, changed in place.
+    """
+    probable = labels == cv2.GC_PR_FGD
+    rows, columns = np.nonzero(probable)
+    sure_rows, sure_columns = np.nonzero(labels == cv2.GC_FGD)
+    background_rows, background_columns = np.nonzero(labels == cv2.GC_BGD)
+    lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB)
+    votes = np.zeros(labels.shape, np.float32)
+    votes[rows, columns] = _coloured_like(lab, np.c_[columns, rows], np.c_[sure_columns, sure_rows],
+                                          np.c_[background_columns, background_rows], share=True)
+    votes[labels == cv2.GC_BGD] = 1.0
+    votes[labels == cv2.GC_PR_BGD] = 1.0
+    # A colony's texture (polyps, shading) votes background pixel by pixel; a gap does so all over.
+    region = cv2.boxFilter(votes, -1, (VETO_WINDOW, VETO_WINDOW))
+    labels[probable & (region > VETO_SHARE) & (votes > 0.5)] = cv2.GC_PR_BGD
 
 
 def _all_colony(cv2, labels: np.ndarray) -> bool:
@@ -699,17 +733,17 @@ def _background_coloured(lab: np.ndarray, seeds: np.ndarray, negatives: np.ndarr
 
 
 def _coloured_like(lab: np.ndarray, queries: np.ndarray, colony: np.ndarray, negatives: np.ndarray,
-                   samples: int = 4000) -> np.ndarray:
+                   samples: int = 4000, share: bool = False) -> np.ndarray:
     """Which query pixels have a colour more like the negatives' than the colony seeds' (k nearest neighbours).
 
     Up to ``samples`` of each reference set vote, as many negatives as colony seeds.
 
     Shape:
         lab: (H, W, 3) uint8 Lab image; queries, colony, negatives: (N, 2), (C, 2), (M, 2) pixel indices (column, row).
-        returns: (N,) bool.
+        returns: (N,) bool; with ``share``, (N,) float: the share of the neighbours that are negatives.
     """
     if len(queries) == 0 or len(colony) == 0 or len(negatives) == 0:
-        return np.zeros(len(queries), dtype=bool)
+        return np.zeros(len(queries), dtype=float if share else bool)
     rng = np.random.default_rng(0)
     count = min(samples, len(colony), len(negatives))
     colony = colony[rng.choice(len(colony), count, replace=False)]
@@ -718,7 +752,8 @@ def _coloured_like(lab: np.ndarray, queries: np.ndarray, colony: np.ndarray, neg
     is_background = np.r_[np.zeros(count, dtype=bool), np.ones(count, dtype=bool)]
     k = min(COLOUR_NEIGHBOURS, len(references))
     _, index = cKDTree(references).query(lab[queries[:, 1], queries[:, 0]].astype(np.float32), k=k)
-    return is_background[index.reshape(len(queries), -1)].mean(axis=1) > 0.5
+    votes = is_background[index.reshape(len(queries), -1)].mean(axis=1)
+    return votes if share else votes > 0.5
 
 
 def _seed_bands(cv2, seeds: np.ndarray, height: int, width: int,
