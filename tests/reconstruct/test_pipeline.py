@@ -309,9 +309,9 @@ def test_transforms_json_cameras_are_scaled_to_the_photos_and_another_aspect_ref
                     ReconstructOptions(cameras=tmp_path / "other" / "transforms.json", masks=tmp_path / "masks"))
 
 
-def _registration(ground: int, registered: int = 8, first_octave: int = 0):
+def _registration(ground: int, registered: int = 8, first_octave: int = 0, table: bool = False):
     """A fake SfM result: 8 cameras in a ring above the origin, 600 points on a column there and ``ground`` more
-    on a flat floor around its foot."""
+    on a flat floor around its foot; with ``table``, a tabular colony's points instead."""
     from coralmeter.io.scene import Camera
     from coralmeter.reconstruct.sfm import SfmResult
     from coralmeter.render.cameras import look_at
@@ -328,6 +328,11 @@ def _registration(ground: int, registered: int = 8, first_octave: int = 0):
     if ground:
         floor = np.c_[rng.uniform(-1.2, 1.2, (ground, 2)), np.full(ground, -0.3)]
         points = np.concatenate([points, floor])
+    if table:  # a tabular colony's flat top, a few points above it, its stalk; no ground
+        radius, around = np.sqrt(rng.uniform(0.0, 0.25, 600)), rng.uniform(0.0, 2 * np.pi, 600)
+        top = np.c_[radius * np.cos(around), radius * np.sin(around), np.full(600, 0.5)]
+        points = np.concatenate([top, rng.uniform(-0.2, 0.2, (8, 3)) + [0.0, 0.0, 0.7],
+                                 np.c_[rng.normal(0.0, 0.03, (20, 2)), rng.uniform(-0.3, 0.45, 20)]])
     report = {"first_octave": first_octave, "models_tried": [{"first_octave": first_octave}],
               "seconds": {"features_and_matching": 1.0, "mapping": 1.0}}
     return SfmResult(cameras=cameras, distortion=[(0.0,) * 4] * 8, points=points, report=report)
@@ -336,6 +341,7 @@ def _registration(ground: int, registered: int = 8, first_octave: int = 0):
 @pytest.mark.parametrize(("case", "calls", "kept"), [
     ("no ground", 2, "doubled"),
     ("too little ground", 2, "doubled"),  # a plane, but of 100 of 700 points: a slice of a colony can be one
+    ("table top", 2, "doubled"),  # the plane found is the colony's top: 8 of 628 points lie above it
     ("ground", 1, "first"),
     ("masks given", 1, "first"),
     ("upsample never", 1, "first"),
@@ -346,7 +352,7 @@ def test_sift_runs_again_on_photos_doubled_when_a_natural_background_shows_no_gr
                                                                                       calls, kept):
     from coralmeter.reconstruct import pipeline
 
-    first = _registration(ground={"ground": 300, "too little ground": 100}.get(case, 0))
+    first = _registration(ground={"ground": 300, "too little ground": 100}.get(case, 0), table=case == "table top")
     doubled = _registration(ground=300, registered=5 if case == "doubled registers fewer" else 8, first_octave=-1)
     seen = []
 

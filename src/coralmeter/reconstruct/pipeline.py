@@ -36,8 +36,12 @@ RECONSTRUCT_KEY = "coralmeter_reconstruct"
 STEREO_PRESETS: tuple[str, ...] = ("default", "fast")
 
 GROUND_SHARE_FOR_MASKS = 0.2
-"""On a natural background, SfM's points must lie this share on a ground plane for the masks to find the ground;
-fewer, and SIFT runs again on photos doubled in size (smooth sand gives the photos as they are few features)."""
+"""On a natural background, at least this share of SfM's points must lie on a ground plane..."""
+COLONY_SHARE_FOR_MASKS = 0.02
+"""...and at least this share above it, on the colony; else SIFT runs again on photos doubled in size. Smooth sand
+gives the photos as they are few features, and then a plane through a few of the colony's points, or a tabular
+colony's top (1 % of the points above it on one such colony; 7 % at the fewest among 140 colonies whose ground was
+found), passes for the ground."""
 
 ASPECT_TOLERANCE = 0.01
 """Given cameras (--colmap-model, --cameras) whose width/height differs from their photo's by more than this
@@ -460,9 +464,10 @@ def _run_sfm(scratch: Path, names: list[str], images: list[np.ndarray], intrinsi
 
 
 def _has_ground(result: SfmResult) -> bool:
-    """Whether a registration's sparse points hold a ground plane with at least ``GROUND_SHARE_FOR_MASKS`` of them
-    on it (in the scene's axes, as the masks see them): a plane through a few of the colony's points is no ground."""
-    from coralmeter.reconstruct.masks import ground_plane
+    """Whether a registration's sparse points tell the ground from the colony, as the masks see them (scene axes):
+    at least ``GROUND_SHARE_FOR_MASKS`` of them on a ground plane (a plane through a few of the colony's points is no
+    ground) and at least ``COLONY_SHARE_FOR_MASKS`` above it (else the plane is a tabular colony's top)."""
+    from coralmeter.reconstruct.masks import colony_points, ground_plane
 
     keep = [camera for camera in result.cameras if camera is not None]
     if len(keep) < 2 or not len(result.points):
@@ -476,7 +481,9 @@ def _has_ground(result: SfmResult) -> bool:
         return False
     normal, offset, margin = ground
     on_ground = np.abs(points @ normal - offset) <= margin
-    return float(on_ground.mean()) >= GROUND_SHARE_FOR_MASKS
+    if float(on_ground.mean()) < GROUND_SHARE_FOR_MASKS:
+        return False
+    return float(colony_points(points, cameras).mean()) >= COLONY_SHARE_FOR_MASKS
 
 
 def _transforms_cameras(path: Path, names: list[str], images: list[np.ndarray],
