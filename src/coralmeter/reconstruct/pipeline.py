@@ -430,8 +430,9 @@ def _with_sparse_points(given: SfmResult, found: SfmResult) -> None:
 
 def _run_sfm(scratch: Path, names: list[str], images: list[np.ndarray], intrinsics: list[Intrinsics | None],
              masks: list[np.ndarray] | None, options: ReconstructOptions) -> SfmResult:
-    """Structure from motion; on a natural background (no masks yet), again on photos doubled when SIFT on the
-    photos as they are finds no ground plane: smooth sand gives it few points, and the masks need the ground's."""
+    """Structure from motion; on a natural background (no masks yet), again on photos doubled when the points of
+    SIFT on the photos as they are do not tell the ground from the colony (``_has_ground``): smooth sand gives it
+    few points, and the masks need the ground's."""
     image_dir = scratch / "images"
     image_dir.mkdir()
     for name, image in zip(names, images):
@@ -446,8 +447,8 @@ def _run_sfm(scratch: Path, names: list[str], images: list[np.ndarray], intrinsi
     if masks is not None or options.sfm.upsample != "auto" or result.report.get("first_octave") != 0 \
             or _has_ground(result):
         return result
-    logger.info("no ground plane among the %d sparse points of SIFT on the photos as they are: again on photos "
-                "doubled in size", len(result.points))
+    logger.info("the %d sparse points of SIFT on the photos as they are do not tell the ground from the colony: "
+                "again on photos doubled in size", len(result.points))
     try:
         doubled = run_sfm(image_dir, names, intrinsics, scratch / "colmap_doubled",
                           replace(options.sfm, upsample="always"))
