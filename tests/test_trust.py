@@ -64,6 +64,29 @@ def test_empty_and_full_masks_are_named(scene_dir, tmp_path):
     assert capture_warnings(load_scene(copy), RECIPE, needs_masks=False) == []
 
 
+def test_masks_far_from_the_others_in_area_are_named(scene_dir, tmp_path):
+    """A mask 10 times smaller than the median view's is ``mask_mismatch``; a fan's edge-on view (a fifth) is not."""
+    copy = tmp_path / "scene"
+    shutil.copytree(scene_dir, copy)
+    frames = json.loads((copy / "transforms.json").read_text())["frames"]
+    scene = load_scene(copy)
+    areas = [int(frame.load_mask().sum()) for frame in scene.frames]
+    median = float(np.median(areas))
+
+    def keep(index: int, pixels: int) -> None:  # the mask's first ``pixels`` colony pixels, row by row
+        mask = scene.frames[index].load_mask()
+        rows, columns = np.nonzero(mask)
+        smaller = np.zeros_like(mask)
+        smaller[rows[:pixels], columns[:pixels]] = True
+        Image.fromarray(smaller.astype(np.uint8) * 255).save(copy / frames[index]["mask_path"])
+
+    keep(2, int(median / 5))
+    assert capture_warnings(load_scene(copy), RECIPE, needs_masks=True) == []
+    keep(7, int(median / 12))
+    warnings = capture_warnings(load_scene(copy), RECIPE, needs_masks=True)
+    assert _codes(warnings) == ["mask_mismatch"] and "(views 7)" in warnings[0]["message"]
+
+
 def _cloud(outliers, before=1000):
     return PointCloud(np.zeros((10, 3)), np.ones(10), np.zeros(3), 1.0,
                       meta={"n_before_selection": before, "n_outliers_for_scale": outliers})

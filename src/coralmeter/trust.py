@@ -7,6 +7,7 @@ Each warning is ``{"code": ..., "message": ...}`` with a stable short code:
 | ``few_views`` | fewer than half the views of the model's training scenes (photographs: fewer than 12) |
 | ``masks_empty`` | some views' masks show no coral |
 | ``mask_full`` | some masks cover the whole image: the colony is cut by the frame, or the mask is wrong |
+| ``mask_mismatch`` | some masks' areas lie more than 10 times from the median mask's: masks made from photos that took the background, or missed most of the colony |
 | ``extractor_forced`` | the cloud comes from another extractor than the model was trained on |
 | ``recipe_mismatch`` | the cloud was extracted with other options than the training clouds |
 | ``capture_differs`` | the scene was captured otherwise than the training scenes (render settings) |
@@ -25,6 +26,8 @@ them, is refused instead (:class:`~coralmeter.errors.CoralmeterError`).
 
 from __future__ import annotations
 
+import numpy as np
+
 from coralmeter.errors import CoralmeterError
 from coralmeter.extract.base import PointCloud
 from coralmeter.inference import Prediction
@@ -42,6 +45,9 @@ OUTLIER_SHARE = 0.5
 """Share of a cloud's points dropped from its bounding box above which ``points_filtered`` is raised."""
 FULL_MASK_SHARE = 0.99
 """A mask covering more than this share of its image is ``mask_full``."""
+MISMATCH_AREA_RATIO = 10.0
+"""A mask whose area is more than this factor from the median mask's is ``mask_mismatch`` (a fan seen edge-on
+shows a fifth or so of its face-on area; a tabular colony's masks that missed it, a thirtieth of the three that did not)."""
 
 WarningEntry = dict[str, str]
 """``{"code": ..., "message": ...}``."""
@@ -77,13 +83,15 @@ def capture_warnings(scene: Scene, recipe: InputRecipe, needs_masks: bool) -> li
     elif trained is None and views < PHOTO_FEW_VIEWS:
         found.append(warning("few_views", f"{views} views: fewer than {PHOTO_FEW_VIEWS} leave much of the colony unseen"))
     if needs_masks and all(frame.mask_path is not None for frame in scene.frames):
-        empty, full = [], []
+        empty, full, areas = [], [], {}
         for index, frame in enumerate(scene.frames):
             mask = frame.load_mask()
             if not mask.any():
                 empty.append(index)
             elif mask.mean() > FULL_MASK_SHARE:
                 full.append(index)
+            else:
+                areas[index] = float(mask.mean())
         if len(empty) == views:
             raise CoralmeterError(f"{scene.root}: no view's mask shows the colony (all {views} are empty): "
                                   "check the masks (255 = coral)")
@@ -93,6 +101,14 @@ def capture_warnings(scene: Scene, recipe: InputRecipe, needs_masks: bool) -> li
         if full:
             found.append(warning("mask_full", f"the masks of {len(full)} of {views} views cover the whole image "
                                               f"(views {_list(full)}): the colony is cut by the frame, or the masks are wrong"))
+        median = float(np.median(list(areas.values()))) if areas else 0.0
+        odd = [index for index, area in areas.items()
+               if max(area / median, median / area) > MISMATCH_AREA_RATIO] if median > 0 else []
+        if odd:
+            found.append(warning("mask_mismatch", f"the masks of {len(odd)} of {views} views are more than "
+                                                  f"{MISMATCH_AREA_RATIO:g} times larger or smaller than the median "
+                                                  f"view's (views {_list(odd)}): some masks are wrong (they took the "
+                                                  "background, or missed the colony); check masks/, or give --masks"))
     return found
 
 
