@@ -87,6 +87,17 @@ def test_masks_far_from_the_others_in_area_are_named(scene_dir, tmp_path):
     assert _codes(warnings) == ["mask_mismatch"] and "(views 7)" in warnings[0]["message"]
 
 
+def test_photos_that_did_not_register_are_named(scene_dir):
+    scene = load_scene(scene_dir)
+    report = {"photos": 14, "used": 12, "cameras": {"missing_photos": ["003.jpg", "009.jpg"]}}
+    photos = dataclasses.replace(scene, meta={"coralmeter_reconstruct": report})
+    warnings = capture_warnings(photos, InputRecipe(capture="photos"), needs_masks=False)
+    assert _codes(warnings) == ["views_unregistered"]
+    assert "2 of the 14 photos" in warnings[0]["message"] and "003.jpg, 009.jpg" in warnings[0]["message"]
+    report.update(photos=12, cameras={"missing_photos": []})
+    assert capture_warnings(photos, InputRecipe(capture="photos"), needs_masks=False) == []
+
+
 def _cloud(outliers, before=1000):
     return PointCloud(np.zeros((10, 3)), np.ones(10), np.zeros(3), 1.0,
                       meta={"n_before_selection": before, "n_outliers_for_scale": outliers})

@@ -5,6 +5,7 @@ Each warning is ``{"code": ..., "message": ...}`` with a stable short code:
 | code | when |
 |---|---|
 | ``few_views`` | fewer than half the views of the model's training scenes (photographs: fewer than 12) |
+| ``views_unregistered`` | some of the photos a scene was reconstructed from did not register: the colony is measured from the others |
 | ``masks_empty`` | some views' masks show no coral |
 | ``mask_full`` | some masks cover the whole image: the colony is cut by the frame, or the mask is wrong |
 | ``mask_mismatch`` | some masks' areas lie more than 10 times from the median mask's: masks made from photos that took the background, or missed most of the colony |
@@ -82,6 +83,7 @@ def capture_warnings(scene: Scene, recipe: InputRecipe, needs_masks: bool) -> li
                                           "expect larger errors (a calibrated model widens σ for them)"))
     elif trained is None and views < PHOTO_FEW_VIEWS:
         found.append(warning("few_views", f"{views} views: fewer than {PHOTO_FEW_VIEWS} leave much of the colony unseen"))
+    found += _unregistered(scene)
     if needs_masks and all(frame.mask_path is not None for frame in scene.frames):
         empty, full, areas = [], [], {}
         for index, frame in enumerate(scene.frames):
@@ -110,6 +112,23 @@ def capture_warnings(scene: Scene, recipe: InputRecipe, needs_masks: bool) -> li
                                                   f"view's (views {_list(odd)}): some masks are wrong (they took the "
                                                   "background, or missed the colony); check masks/, or give --masks"))
     return found
+
+
+def _unregistered(scene: Scene) -> list[WarningEntry]:
+    """``views_unregistered`` for a scene reconstructed from photos of which some did not register."""
+    from coralmeter.reconstruct.pipeline import RECONSTRUCT_KEY
+
+    report = scene.meta.get(RECONSTRUCT_KEY)
+    if not isinstance(report, dict) or not isinstance(report.get("photos"), int):
+        return []
+    given, used = report["photos"], report.get("used", len(scene.frames))
+    if not isinstance(used, int) or used >= given:
+        return []
+    missing = report.get("cameras", {}).get("missing_photos") or []
+    named = f" ({', '.join(map(str, missing[:6]))}{', ...' if len(missing) > 6 else ''})" if missing else ""
+    return [warning("views_unregistered", f"{given - used} of the {given} photos did not register{named}: the colony "
+                                          f"is measured from the other {used}, and the sides only they saw are missing; "
+                                          "photograph it again with more overlap between neighbouring photos")]
 
 
 def cloud_warnings(cloud: PointCloud) -> list[WarningEntry]:
