@@ -16,7 +16,8 @@ are exported (EXIF focal lengths only) and:
    beside the rendered-depth path on the same colony's rendered scene (the shipped
    rendered-depth model).
 
-Writes OUT/<id>/ (photos, scene) and OUT/results.csv; prints per-form tables (markdown).
+Writes OUT/<id>/ (photos, scene) and OUT/results.csv (with the codes of the photo path's warnings); prints
+per-form tables (markdown) and how often each warning was raised.
 Steps 1-2 are one task per coral (OUT/<id>/rows.json): an interrupted run resumes, and a
 rerun redoes only step 3 (e.g. with another ``--photo-model``), reusing the descriptors kept in
 OUT/descriptor_cache.
@@ -41,7 +42,7 @@ from coralmeter.parallel import run_tasks
 
 FIELDS = ["id", "morphology", "views", "registered", "rotation_deg", "centre_err", "mask_iou", "depth_err_median",
           "depth_err_p90", "depth_coverage", "scale_err", "volume_err", "area_err", "volume_z", "area_z",
-          "render_volume_err", "render_area_err", "model", "refused", "seconds"]
+          "render_volume_err", "render_area_err", "model", "warnings", "refused", "seconds"]
 
 
 def _subset(photos: Path, views: int, scratch: Path) -> tuple[Path, list[int]]:
@@ -177,6 +178,7 @@ def _predict(rows: list[dict], dataset: Dataset, out: Path, marker_cm: float, ph
         row["render_volume_err"] = rendered.volume / record.volume - 1.0
         row["render_area_err"] = rendered.surface_area / record.surface_area - 1.0
         row["model"] = Path(photo_model.source).name
+        row["warnings"] = " ".join(entry["code"] for entry in prediction.warnings)
 
 
 def _table(rows: list[dict], views: int) -> str:
@@ -268,6 +270,20 @@ def main() -> None:
         print(f"### {views} views\n")
         print(_table([{**r, "views": int(r["views"])} for r in done], views))
         print()
+    print(_warning_counts(done))
+
+
+def _warning_counts(rows: list[dict]) -> str:
+    """How often each warning was raised on the photo path's answers, and the mean |volume error| with and without it."""
+    answered = [r for r in rows if r.get("volume_err") not in (None, "")]
+    codes = sorted({code for r in answered for code in (r.get("warnings") or "").split()})
+    lines = ["| warning | colonies | mean volume error % with / without it |", "|---|---|---|"]
+    for code in codes:
+        flagged = [abs(float(r["volume_err"])) for r in answered if code in (r.get("warnings") or "").split()]
+        others = [abs(float(r["volume_err"])) for r in answered if code not in (r.get("warnings") or "").split()]
+        lines.append(f"| {code} | {len(flagged)} of {len(answered)} | {100 * np.mean(flagged):.1f} / "
+                     f"{100 * np.mean(others) if others else float('nan'):.1f} |")
+    return "\n".join(lines) if codes else f"no warnings on {len(answered)} answers"
 
 
 if __name__ == "__main__":
