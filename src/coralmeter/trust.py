@@ -27,8 +27,6 @@ them, is refused instead (:class:`~coralmeter.errors.CoralmeterError`).
 
 from __future__ import annotations
 
-import numpy as np
-
 from coralmeter.errors import CoralmeterError
 from coralmeter.extract.base import PointCloud
 from coralmeter.inference import Prediction
@@ -103,9 +101,9 @@ def capture_warnings(scene: Scene, recipe: InputRecipe, needs_masks: bool) -> li
         if full:
             found.append(warning("mask_full", f"the masks of {len(full)} of {views} views cover the whole image "
                                               f"(views {_list(full)}): the colony is cut by the frame, or the masks are wrong"))
-        median = float(np.median(list(areas.values()))) if areas else 0.0
-        odd = [index for index, area in areas.items()
-               if max(area / median, median / area) > MISMATCH_AREA_RATIO] if median > 0 else []
+        from coralmeter.reconstruct.masks import far_from_median
+
+        odd = [index for index, far in zip(areas, far_from_median(list(areas.values()), MISMATCH_AREA_RATIO)) if far]
         if odd:
             found.append(warning("mask_mismatch", f"the masks of {len(odd)} of {views} views are more than "
                                                   f"{MISMATCH_AREA_RATIO:g} times larger or smaller than the median "

@@ -315,8 +315,7 @@ def _veto_background_coloured(cv2, rgb: np.ndarray, labels: np.ndarray) -> None:
     votes = np.zeros(labels.shape, np.float32)
     votes[rows, columns] = _coloured_like(lab, np.c_[columns, rows], np.c_[sure_columns, sure_rows],
                                           np.c_[background_columns, background_rows], share=True)
-    votes[labels == cv2.GC_BGD] = 1.0
-    votes[labels == cv2.GC_PR_BGD] = 1.0
+    votes[np.isin(labels, (cv2.GC_BGD, cv2.GC_PR_BGD))] = 1.0
     # A colony's texture (polyps, shading) votes background pixel by pixel; a gap does so all over.
     region = cv2.boxFilter(votes, -1, (VETO_WINDOW, VETO_WINDOW))
     labels[probable & (region > VETO_SHARE) & (votes > 0.5)] = cv2.GC_PR_BGD
@@ -818,9 +817,17 @@ def _spacing(pixels: np.ndarray) -> float:
     return float(np.median(distances[:, 1]))
 
 
+def far_from_median(areas: list[float], ratio: float) -> list[bool]:
+    """Which masks' areas are more than ``ratio`` times larger or smaller than the median of ``areas``
+    (none when the median is 0; an empty mask is not far, it is empty)."""
+    median = float(np.median(areas)) if areas else 0.0
+    return [median > 0 and area > 0 and max(area / median, median / area) > ratio for area in areas]
+
+
 def _suspicious(areas: list[float]) -> list[dict[str, Any]]:
     """Photos whose mask is empty, full, or far from the median mask in area."""
     median = float(np.median(areas)) if areas else 0.0
+    far = far_from_median(areas, SUSPICIOUS_AREA_RATIO)
     flagged = []
     for photo, area in enumerate(areas):
         reason = None
@@ -828,7 +835,7 @@ def _suspicious(areas: list[float]) -> list[dict[str, Any]]:
             reason = "empty"
         elif area > FULL_SHARE:
             reason = "full"
-        elif median > 0 and not 1 / SUSPICIOUS_AREA_RATIO <= area / median <= SUSPICIOUS_AREA_RATIO:
+        elif far[photo]:
             reason = f"{area / median:.2f} times the median area"
         if reason:
             flagged.append({"photo": photo, "area_fraction": area, "reason": reason})
