@@ -18,7 +18,8 @@ are exported (EXIF focal lengths only) and:
 
 Writes OUT/<id>/ (photos, scene) and OUT/results.csv (with the codes of the photo path's warnings); prints
 per-form tables (markdown) and how often each warning was raised.
-Steps 1-2 are one task per coral (OUT/<id>/rows.json): an interrupted run resumes, and a
+Steps 1-2 are one task per coral (OUT/<id>/rows.json): an interrupted run resumes, a rerun
+with more ``--views`` adds only the registrations from those numbers of photos, and a
 rerun redoes only step 3 (e.g. with another ``--photo-model``), reusing the descriptors kept in
 OUT/descriptor_cache.
 """
@@ -36,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from coralmeter.errors import CoralmeterError
+from coralmeter.io.atomic import atomic_path, write_json
 from coralmeter.io.dataset import Dataset
 from coralmeter.io.scene import load_scene
 from coralmeter.parallel import run_tasks
@@ -85,7 +87,9 @@ def _evaluate(task: tuple[str, str, str, dict, list[int], str]) -> list[dict]:
     true_cameras = [frame.camera for frame in truth_scene.frames]
     render = truth_scene.meta.get("coralmeter_render", {})
     marker = float(render.get("marker", 0.0))
-    rows = []
+    saved = out_dir / "rows.json"
+    rows = json.loads(saved.read_text()) if saved.is_file() else []
+    have = {int(row["views"]) for row in rows}
     photos = out_dir / "photos"
     if not photos.is_dir():
         export_photos(source_scene, photos)
@@ -93,13 +97,16 @@ def _evaluate(task: tuple[str, str, str, dict, list[int], str]) -> list[dict]:
                               stereo=truth["stereo"], sfm=SfmOptions(upsample=truth["upsample"]))
     with tempfile.TemporaryDirectory() as scratch:
         for views in view_counts:
-            if views >= len(true_cameras):
+            if views >= len(true_cameras) or views in have:
                 continue
             row = {"id": coral_id, "morphology": morphology, "views": views,
                    **registration_row(photos, views, true_cameras, Path(scratch), base)}
             if row.get("refused"):
                 row["refused"] = row["refused"][:200]
             rows.append(row)
+    if len(true_cameras) in have:  # reconstructed before: only registrations from fewer photos were missing
+        write_json(saved, rows)
+        return rows
     row = {"id": coral_id, "morphology": morphology, "views": len(true_cameras)}
     started = time.perf_counter()
     scene_dir = out_dir / "scene"
@@ -108,7 +115,7 @@ def _evaluate(task: tuple[str, str, str, dict, list[int], str]) -> list[dict]:
     except CoralmeterError as error:
         row.update(registered=0, refused=str(error)[:200], seconds=time.perf_counter() - started)
         rows.append(row)
-        (out_dir / "rows.json").write_text(json.dumps(rows))
+        write_json(saved, rows)
         return rows
     row["seconds"] = time.perf_counter() - started
     scene = load_scene(scene_dir)
@@ -143,7 +150,7 @@ def _evaluate(task: tuple[str, str, str, dict, list[int], str]) -> list[dict]:
     if scene.unit_cm is not None and cm_per_true_unit:
         row["scale_err"] = scene.unit_cm * units_per_true / cm_per_true_unit - 1.0
     rows.append(row)
-    (out_dir / "rows.json").write_text(json.dumps(rows))
+    write_json(saved, rows)
     return rows
 
 
@@ -246,8 +253,11 @@ def main() -> None:
     for record in records:
         saved = args.out / record.id / "rows.json"
         if saved.is_file():
-            done += json.loads(saved.read_text())
-            finished.add(record.id)
+            rows = json.loads(saved.read_text())
+            counts = {int(row["views"]) for row in rows}
+            if all(views in counts or views >= max(counts) for views in args.views):
+                done += rows
+                finished.add(record.id)
     tasks = [(r.id, r.morphology, str(dataset.scene_dir(r.id)),
               {"volume": r.volume, "surface_area": r.surface_area, "marker_cm": args.marker_cm, "stereo": args.stereo,
                "upsample": args.sfm_upsample},
@@ -258,7 +268,7 @@ def main() -> None:
     for row in done:
         row["views"] = int(row["views"])
     _predict(done, dataset, args.out, args.marker_cm, args.photo_model)
-    with open(results_path, "w", newline="") as handle:
+    with atomic_path(results_path) as tmp, open(tmp, "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=FIELDS)
         writer.writeheader()
         writer.writerows(done)
