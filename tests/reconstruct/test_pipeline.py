@@ -95,6 +95,16 @@ def test_sift_on_photos_doubled_finds_several_times_the_points_and_poses_no_bett
     assert found["always"]["points"] > 2 * found["never"]["points"]
 
 
+def test_the_same_photos_register_to_the_same_cameras_every_time(rendered):
+    runs = [register_photos(rendered / "photos", ReconstructOptions()).result for _ in range(3)]
+    for result in runs[1:]:
+        assert result.report["points"] == runs[0].report["points"]
+        for camera, first in zip(result.cameras, runs[0].cameras):
+            assert (camera is None) == (first is None)
+            if camera is not None:  # the bundle adjustment's threads sum in their own order: the last digits differ
+                assert np.allclose(camera.camera_to_world, first.camera_to_world, rtol=0, atol=1e-9)
+
+
 def test_true_cameras_from_a_transforms_json(rendered, tmp_path):
     report = reconstruct(rendered / "photos", tmp_path / "scene",
                          ReconstructOptions(cameras=rendered / "render" / "transforms.json", stereo="fast",
