@@ -5,7 +5,7 @@
 RESULTS_A and RESULTS_B are ``results.csv`` files of ``benchmarks/photos.py`` on the same
 colonies, each with another ``--photo-model``. Prints each one's volume and area MAPE, the
 correlation of their per-colony errors, the correlation of A's volume error with what the
-reconstruction measured, and the MAPE of a geometric mean weighted w toward B. With
+reconstruction measured, B's paired change in |error| with its standard error, and the MAPE of a geometric mean weighted w toward B. With
 ``--calibration`` (a reconstructed, extracted dataset of other colonies), w is fitted there,
 on both models' predictions, and only then applied to the results; without it, the best w on
 the results themselves is printed, which is not a measurement of a model.
@@ -60,8 +60,10 @@ def main() -> None:
     print(f"{len(ids)} colonies in both")
     for name, column, _ in TARGETS:
         ea, eb = [float(a[i][column]) for i in ids], [float(b[i][column]) for i in ids]
+        gains = [abs(y) - abs(x) for x, y in zip(ea, eb)]
         print(f"{name}: MAPE A {100 * statistics.mean(map(abs, ea)):.1f} %, B {100 * statistics.mean(map(abs, eb)):.1f} %, "
-              f"correlation of their errors {statistics.correlation(ea, eb):.2f}")
+              f"correlation of their errors {statistics.correlation(ea, eb):.2f}, |B| − |A| paired "
+              f"{100 * statistics.mean(gains):+.2f} ± {100 * statistics.stdev(gains) / math.sqrt(len(gains)):.2f} % (± 1 SE)")
     volume_a = [float(a[i]["volume_err"]) for i in ids]
     for column in ("depth_coverage", "mask_iou", "depth_err_median", "scale_err", "render_volume_err"):
         print(f"A's volume error against {column}: r = {statistics.correlation([float(a[i][column]) for i in ids], volume_a):.2f}")
