@@ -376,7 +376,7 @@ def _features_and_matches(pycolmap, image_dir: Path, names: list[str], intrinsic
     extraction.sift.max_num_features = options.max_features
     extraction.sift.first_octave = first_octave
     # One thread: with several, the photos reach the database in the order their threads finish, and the
-    # same photos give another model from run to run (one in three runs on a 30-photo colony here).
+    # same photos gave another model from run to run (BENCHMARKS.md, "0.21.0").
     extraction.num_threads = 1
     pycolmap.extract_features(database_path, image_dir, image_names=names, camera_mode=pycolmap.CameraMode.PER_IMAGE,
                               reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu)
