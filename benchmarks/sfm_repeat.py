@@ -2,8 +2,8 @@
 
     python benchmarks/sfm_repeat.py /work/data/photo_eval_bench/coral_000041/photos --runs 3
 
-Registers PHOTOS ``--runs`` times in this process, as ``reconstruct`` does (COLMAP may use two
-threads here; a worker process of ``reconstruct-dataset`` uses one), and prints each run's
+Registers PHOTOS ``--runs`` times in this process, as ``reconstruct`` does (COLMAP on
+``COLMAP_THREADS`` threads), and prints each run's
 sparse points and how far its cameras lie from the first run's (largest difference of any
 entry of any camera-to-world matrix, scene units).
 """

@@ -37,12 +37,10 @@ def test_bad_workers_are_refused():
         run_tasks(pid_and_square, [1], workers=0)
 
 
-def threads_here(_: int) -> tuple[int, int]:
+def threads_here(_: int) -> int:
     import torch
 
-    from coralmeter.parallel import threads
-
-    return threads(), torch.get_num_threads()
+    return torch.get_num_threads()
 
 
 def blur_sum(value: int) -> int:
@@ -52,12 +50,9 @@ def blur_sum(value: int) -> int:
     return int(cv2.GaussianBlur(np.full((64, 64), value, np.uint8), (5, 5), 0).sum())
 
 
-def test_workers_use_one_thread_for_torch_and_colmap():
-    from coralmeter.parallel import threads
-
-    assert threads() == 2 and threads(4) == 4  # in the main process, the caller's default
+def test_workers_use_one_torch_thread():
     for fresh in (False, True):
-        assert set(run_tasks(threads_here, range(2), workers=2, progress=False, fresh_workers=fresh)) == {(1, 1)}
+        assert set(run_tasks(threads_here, range(2), workers=2, progress=False, fresh_workers=fresh)) == {1}
 
 
 def test_workers_forked_after_opencv_ran_threads_do_not_hang():

@@ -66,23 +66,12 @@ def run_tasks(
     return results
 
 
-_WORKER_THREADS: int | None = None
-"""Set in worker processes: the threads each of them may use (one)."""
-
-
-def threads(default: int = 2) -> int:
-    """How many threads COLMAP may use here: one in a worker process, else ``default``.
+def _single_thread() -> None:
+    """Worker processes use one thread each (BLAS, torch; COLMAP always does) so that N workers use N cores.
 
     OpenCV's thread pool is left alone: a worker forked from a process that used it hangs in
     ``cv2.setNumThreads``.
     """
-    return _WORKER_THREADS if _WORKER_THREADS is not None else default
-
-
-def _single_thread() -> None:
-    """Worker processes use one thread each (BLAS, torch, COLMAP) so that N workers use N cores."""
-    global _WORKER_THREADS
-    _WORKER_THREADS = 1
     os.environ["OMP_NUM_THREADS"] = "1"
     try:
         import torch

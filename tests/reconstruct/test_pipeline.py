@@ -101,8 +101,8 @@ def test_the_same_photos_register_to_the_same_cameras_every_time(rendered):
         assert result.report["points"] == runs[0].report["points"]
         for camera, first in zip(result.cameras, runs[0].cameras):
             assert (camera is None) == (first is None)
-            if camera is not None:  # the bundle adjustment's threads sum in their own order: the last digits differ
-                assert np.allclose(camera.camera_to_world, first.camera_to_world, rtol=0, atol=1e-9)
+            if camera is not None:
+                assert np.array_equal(camera.camera_to_world, first.camera_to_world)
 
 
 def test_true_cameras_from_a_transforms_json(rendered, tmp_path):

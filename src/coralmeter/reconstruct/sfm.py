@@ -21,7 +21,6 @@ import numpy as np
 
 from coralmeter.errors import CoralmeterError, MissingExtraError
 from coralmeter.io.scene import OPENGL_TO_OPENCV, Camera, axes_meeting_point
-from coralmeter.parallel import threads
 
 logger = logging.getLogger(__name__)
 
@@ -40,6 +39,9 @@ CAMERA_MODELS: tuple[str, ...] = ("PINHOLE", "OPENCV")
 """PINHOLE: no lens distortion; OPENCV: radial and tangential distortion refined, photos undistorted to a pinhole."""
 
 EXHAUSTIVE_LIMIT = 60
+COLMAP_THREADS = 1
+"""COLMAP's extraction, matching and mapping run on one thread. With more, the photos reach its database in the
+order the threads finish, and the same photos gave other models from run to run (BENCHMARKS.md, "0.21.0")."""
 SCENE_CAMERA_DISTANCE = 2.5
 """Median camera distance from the colony in the reconstructed scene's units (rendered scenes have about this)."""
 
@@ -375,14 +377,12 @@ def _features_and_matches(pycolmap, image_dir: Path, names: list[str], intrinsic
     extraction = pycolmap.FeatureExtractionOptions()
     extraction.sift.max_num_features = options.max_features
     extraction.sift.first_octave = first_octave
-    # One thread: with several, the photos reach the database in the order their threads finish, and the
-    # same photos gave another model from run to run (BENCHMARKS.md, "0.21.0").
-    extraction.num_threads = 1
+    extraction.num_threads = COLMAP_THREADS
     pycolmap.extract_features(database_path, image_dir, image_names=names, camera_mode=pycolmap.CameraMode.PER_IMAGE,
                               reader_options=reader, extraction_options=extraction, device=pycolmap.Device.cpu)
     known = _set_known_intrinsics(pycolmap, database_path, names, intrinsics, model)
     matching = pycolmap.FeatureMatchingOptions()
-    matching.num_threads = threads()
+    matching.num_threads = COLMAP_THREADS
     verification = pycolmap.TwoViewGeometryOptions()
     verification.ransac.random_seed = options.seed
     matcher = options.matcher
@@ -473,7 +473,7 @@ def _map(pycolmap, mapper: str, database_path: Path, image_dir: Path, output: Pa
     refine_extra = options.camera_model == "OPENCV"
     if mapper == "incremental":
         pipeline = pycolmap.IncrementalPipelineOptions()
-        pipeline.num_threads = threads()
+        pipeline.num_threads = COLMAP_THREADS
         pipeline.random_seed = options.seed
         pipeline.min_model_size = options.min_registered
         pipeline.ba_refine_focal_length = refine_focal
@@ -483,7 +483,7 @@ def _map(pycolmap, mapper: str, database_path: Path, image_dir: Path, output: Pa
         pipeline.mapper.abs_pose_refine_extra_params = refine_extra
         return pycolmap.incremental_mapping(database_path, image_dir, output, options=pipeline)
     pipeline = pycolmap.GlobalPipelineOptions()
-    pipeline.num_threads = threads()
+    pipeline.num_threads = COLMAP_THREADS
     pipeline.random_seed = options.seed
     pipeline.min_model_size = options.min_registered
     pipeline.mapper.bundle_adjustment.refine_focal_length = refine_focal
