@@ -8,7 +8,8 @@ their rows to ``OUT/corals.csv`` and links each ``mesh.ply``; rendering, reconst
 extraction then write only into OUT. Re-running adds nothing already there. ``--part K/N``
 first keeps only the corals whose place among their form's corals (by id) is K modulo N, so
 that N subsets with K = 0 … N-1 share no coral (each can then be rendered another way);
-``--exclude DIR…`` leaves out the corals of other datasets (a calibration set beside a training set).
+``--exclude DIR…`` leaves out the corals of other datasets (a calibration set beside a training set);
+``--ids ID…`` keeps only the corals named.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ def main() -> None:
     parser.add_argument("--per-form", type=int, default=20)
     parser.add_argument("--part", default="0/1", help="K/N: only corals whose place in their form is K mod N")
     parser.add_argument("--exclude", type=Path, nargs="*", default=[], help="datasets whose corals are left out")
+    parser.add_argument("--ids", nargs="*", help="only these corals")
     args = parser.parse_args()
     try:
         part, parts = (int(v) for v in args.part.split("/"))
@@ -42,7 +44,7 @@ def main() -> None:
     place: dict[str, int] = defaultdict(int)
     excluded = {record.id for folder in args.exclude for record in Dataset(folder).require().records()}
     for record in source.records():
-        if record.split not in args.splits or record.id in excluded:
+        if record.split not in args.splits or record.id in excluded or (args.ids and record.id not in args.ids):
             continue
         place[record.morphology] += 1
         if (place[record.morphology] - 1) % parts != part:
