@@ -9,7 +9,9 @@ extraction then write only into OUT. Re-running adds nothing already there. ``--
 first keeps only the corals whose place among their form's corals (by id) is K modulo N, so
 that N subsets with K = 0 … N-1 share no coral (each can then be rendered another way);
 ``--exclude DIR…`` leaves out the corals of other datasets (a calibration set beside a training set);
-``--ids ID…`` keeps only the corals named.
+``--ids ID…`` keeps only the corals named; ``--link-scenes`` links each coral's scene folder
+too, so that a rendered or reconstructed set can be extracted again with other options without
+copying its images and depth maps.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ def main() -> None:
     parser.add_argument("--part", default="0/1", help="K/N: only corals whose place in their form is K mod N")
     parser.add_argument("--exclude", type=Path, nargs="*", default=[], help="datasets whose corals are left out")
     parser.add_argument("--ids", nargs="*", help="only these corals")
+    parser.add_argument("--link-scenes", action="store_true", help="link each coral's scene folder as well")
     args = parser.parse_args()
     try:
         part, parts = (int(v) for v in args.part.split("/"))
@@ -59,9 +62,14 @@ def main() -> None:
         link = out.mesh_path(record.id)
         if not link.exists():
             os.symlink(source.mesh_path(record.id).resolve(), link)
+        scene = out.scene_dir(record.id)
+        if args.link_scenes and not scene.exists():
+            if not source.scene_dir(record.id).is_dir():
+                raise SystemExit(f"{record.id} has no scene in {source.root}: render or reconstruct it first")
+            os.symlink(source.scene_dir(record.id).resolve(), scene)
     out.write_records(chosen)
     out.write_info({"subset_of": str(source.root), "splits": args.splits, "per_form": args.per_form,
-                    "part": args.part})
+                    "part": args.part, "scenes_linked": args.link_scenes})
     print(f"{len(chosen)} corals in {out.root}: " + ", ".join(f"{form} {n}" for form, n in sorted(per_form.items())))
 
 

@@ -17,9 +17,10 @@ from pathlib import Path
 
 import numpy as np
 from scipy import ndimage
+from scipy.spatial import cKDTree
 
 from coralmeter.errors import CoralmeterError
-from coralmeter.extract.base import CONFIDENCE_FLOOR, ExtractOptions, PointCloud, finish_cloud
+from coralmeter.extract.base import CONFIDENCE_FLOOR, ExtractOptions, PointCloud, downsample, finish_cloud, robust_bounds
 from coralmeter.io.scene import Camera, Frame, load_scene
 
 logger = logging.getLogger(__name__)
@@ -67,6 +68,16 @@ class DepthOptions(ExtractOptions):
     """Apply the learned-point-map noise model ``noise_model`` to the depth maps."""
     noise_model: DepthNoise = field(default_factory=DepthNoise)
     """Parameters of the noise model (used when ``noise`` is set)."""
+    smooth_radius: float = 0.0
+    """Smooth the capped cloud along its normals within balls of this radius, a fraction of the
+    cloud's robust extent (0 = off; see :func:`smooth_along_normals`). For stereo depth, whose
+    noise thickens thin plates more than it thickens bulky colonies."""
+
+    def validate(self) -> None:
+        super().validate()
+        if not 0.0 <= self.smooth_radius < 0.5:
+            raise CoralmeterError(f"smooth_radius must lie in [0, 0.5) (a fraction of the colony's extent; 0 = off), "
+                                  f"got {self.smooth_radius}")
 
 
 def extract_depth(scene_dir: str | Path, options: DepthOptions | None = None) -> PointCloud:
@@ -101,7 +112,7 @@ def extract_depth(scene_dir: str | Path, options: DepthOptions | None = None) ->
         depths.append(depth)
         masks.append((mask & (depth > 0), noise_confidence))
     neighbours = _nearest_views([frame.camera for frame in frames], options.agreement_views)
-    all_points, all_confidence, per_view = [], [], []
+    all_points, all_confidence, all_views, per_view = [], [], [], []
     for index, frame in enumerate(frames):
         valid, noise_confidence = masks[index]
         points, cosine = _unproject_with_cosine(frame.camera, depths[index], valid)
@@ -110,6 +121,7 @@ def extract_depth(scene_dir: str | Path, options: DepthOptions | None = None) ->
         confidence = CONFIDENCE_FLOOR + (1.0 - CONFIDENCE_FLOOR) * cosine * agreement * noise_confidence[valid]
         all_points.append(points)
         all_confidence.append(confidence)
+        all_views.append(np.full(len(points), index, dtype=np.int32))
         per_view.append(int(len(points)))
     if not sum(per_view):
         raise CoralmeterError(f"{scene_dir}: no masked pixel has a depth: check the scene's masks and depth maps")
@@ -117,7 +129,16 @@ def extract_depth(scene_dir: str | Path, options: DepthOptions | None = None) ->
         "extractor": "depth", "settings": asdict(options), "views_used": len(frames),
         "points_per_view": per_view, "frame": "scene",
     }
-    cloud = finish_cloud(np.concatenate(all_points), np.concatenate(all_confidence), options, meta)
+    points, confidence = np.concatenate(all_points), np.concatenate(all_confidence)
+    if options.smooth_radius > 0:
+        kept = downsample(points, confidence, options.max_points, options.downsample, options.seed)
+        points, confidence = points[kept], confidence[kept]
+        viewers = np.array([frame.camera.position for frame in frames])[np.concatenate(all_views)[kept]]
+        _, scale, _ = robust_bounds(points, seed=options.seed, confidence=confidence)
+        points, supported = smooth_along_normals(points, viewers, options.smooth_radius * scale)
+        points, confidence = points[supported], confidence[supported]
+        meta["smoothing_dropped"] = int((~supported).sum())
+    cloud = finish_cloud(points, confidence, options, meta)
     cloud.meta["seconds"] = time.perf_counter() - started
     logger.info("depth: %d points from %d views in %.2f s", len(cloud), len(frames), cloud.meta["seconds"])
     return cloud
@@ -161,6 +182,61 @@ def apply_depth_noise(depth: np.ndarray, mask: np.ndarray, noise: DepthNoise,
         factor = np.where(flying, noise.flying_confidence, factor)
     noisy = np.where(valid, np.maximum(noisy, 1e-6), depth)
     return noisy.astype(np.float32), np.where(valid, factor, 1.0).astype(np.float32)
+
+
+SMOOTH_NEIGHBOURS = 32
+"""Nearest points (within the radius) that fit a point's tangent plane and move it."""
+SMOOTH_AGREEMENT = 0.7
+"""Cosine between two points' normals above which both lie on the same side of the surface."""
+SMOOTH_SUPPORT = 5
+"""Fewest same-side neighbours within the radius for a point to be kept (fewer: a stray)."""
+
+
+def smooth_along_normals(points: np.ndarray, viewers: np.ndarray, radius: float,
+                         chunk: int = 50_000) -> tuple[np.ndarray, np.ndarray]:
+    """Move each point along its normal onto the mean of its neighbours on the same side.
+
+    A point's normal is the smallest principal axis of its neighbours within ``radius``,
+    turned towards the camera that saw it. Neighbours whose normals point the other way lie
+    on the far side of a thin plate or branch: they are left out of the fit and of the move,
+    so that smoothing takes the noise off each face without closing the plate. Points with
+    fewer than ``SMOOTH_SUPPORT`` neighbours on their own side are strays and are dropped:
+    the stray points of stereo depth fill coarse voxels that a surface does not.
+
+    Shape:
+        points, viewers: (N, 3) (viewers: the centre of the camera each point came from);
+        returns: (N, 3) float64 smoothed points and (N,) bool, which ones to keep.
+    """
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    count = len(points)
+    if count <= SMOOTH_SUPPORT:
+        return points, np.ones(count, dtype=bool)
+    k = min(SMOOTH_NEIGHBOURS, count - 1) + 1
+    distance, index = cKDTree(points).query(points, k=k, distance_upper_bound=radius)
+    valid = np.isfinite(distance)
+    index = np.where(valid, index, 0)
+    normals = np.zeros_like(points)
+    for start in range(0, count, chunk):
+        part = slice(start, start + chunk)
+        near, weight = points[index[part]], valid[part, :, None]
+        mean = (near * weight).sum(axis=1) / weight.sum(axis=1)
+        offset = (near - mean[:, None]) * weight
+        normals[part] = np.linalg.eigh(np.einsum("nki,nkj->nij", offset, offset))[1][:, :, 0]
+    normals[((viewers - points) * normals).sum(axis=1) < 0] *= -1.0
+    smoothed = points.copy()
+    supported = np.zeros(count, dtype=bool)
+    for start in range(0, count, chunk):
+        part = slice(start, start + chunk)
+        normal = normals[part]
+        same = valid[part] & ((normals[index[part]] * normal[:, None]).sum(axis=-1) > SMOOTH_AGREEMENT)
+        support = same.sum(axis=1)
+        along = ((points[index[part]] - points[part, None]) * normal[:, None]).sum(axis=-1)
+        shift = (along * same).sum(axis=1) / np.maximum(support, 1)
+        supported[part] = support >= SMOOTH_SUPPORT
+        smoothed[part] += np.where(supported[part], shift, 0.0)[:, None] * normal
+    if not supported.any():
+        supported[:] = True
+    return smoothed, supported
 
 
 def _pick_frames(frames: list[Frame], max_views: int) -> list[Frame]:
