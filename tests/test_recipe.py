@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from coralmeter.errors import CoralmeterError
-from coralmeter.extract import DepthOptions, extract_scene
+from coralmeter.extract import DepthNoise, DepthOptions, extract_scene
 from coralmeter.inference import load_model
 from coralmeter.io.scene import load_scene
 from coralmeter.predict import predict_scene
@@ -114,6 +114,25 @@ def test_the_shipped_model_measures_a_small_scene_and_says_how_it_differs(blob_s
     assert "8 views: fewer than 12" in result.warnings[0]["message"]
     assert "render.width: model 512, input 64" in result.warnings[1]["message"]
     assert "render.views" not in result.warnings[1]["message"]
+
+
+def test_an_option_newer_than_the_model_takes_its_default(blob_scene, tmp_path):
+    from coralmeter.inference import export_weights
+
+    model = load_model()
+    options = {k: v for k, v in model.recipe.extractor_options.items() if k != "smooth_radius"}
+    export_weights(dataclasses.replace(model, recipe=dataclasses.replace(model.recipe, extractor_options=options)),
+                   tmp_path / "older.pt")
+    older = load_model(tmp_path / "older.pt")
+    assert "smooth_radius" not in older.recipe.extractor_options
+    cloud = extract_scene(blob_scene, "depth", **{k: v for k, v in options.items() if k != "noise_model"},
+                          noise_model=DepthNoise(**options["noise_model"]))
+    assert older.recipe.cloud_differences(cloud) == []
+    # and a cloud extracted before the option existed matches a model trained since
+    cloud.meta["settings"].pop("smooth_radius")
+    assert model.recipe.cloud_differences(cloud) == []
+    cloud.meta["settings"]["smooth_radius"] = 0.02
+    assert model.recipe.cloud_differences(cloud) == ["extractor_options.smooth_radius: model 0.0, input 0.02"]
 
 
 def test_predict_refuses_another_extractor_unless_forced(blob_scene):

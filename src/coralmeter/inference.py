@@ -144,10 +144,6 @@ def load_model(path: str | Path | None = None) -> LoadedModel:
         prior = record["target_prior"]
     except (KeyError, TypeError) as error:
         raise CoralmeterError(f"{path} has an incomplete coralmeter record ({error}): re-export it with 'coralmeter train'") from error
-    # An option added to the extractor after the model was trained takes its default, which is
-    # what the extractor did before the option existed.
-    recipe = dataclasses.replace(recipe, extractor_options=dataclasses.asdict(
-        make_options(recipe.extractor, recipe.extractor_options)))
     current = descriptor_groups(settings)
     if recipe.descriptors != current:
         raise CoralmeterError(f"{path} reads descriptor groups {recipe.descriptors}, but this coralmeter computes "

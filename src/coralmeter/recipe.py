@@ -17,7 +17,8 @@ from dataclasses import dataclass, field
 from typing import Any, Iterable
 
 from coralmeter.errors import CoralmeterError
-from coralmeter.extract.base import PointCloud
+from coralmeter.extract import make_options
+from coralmeter.extract.base import RUNTIME_OPTIONS, PointCloud
 from coralmeter.io.scene import RENDER_KEY, Scene
 from coralmeter.render.base import RenderConfig
 
@@ -26,8 +27,6 @@ log = logging.getLogger(__name__)
 CAPTURES = ("rendered", "photos")
 """Capture kinds: scenes rendered from meshes (exact cameras, masks and depth), or photographs."""
 
-RUNTIME_OPTIONS = frozenset({"weights", "repo_id", "device", "chunk_size"})
-"""Extractor options that say how an extractor runs, not what it produces: never compared."""
 
 SCENE_SPECIFIC_RENDER = frozenset({"coral_seed", "version", "seed", "marker_placement", "background_drawn"})
 """Render record entries that belong to one scene or run (seeds, version, marker place), not to the capture set-up."""
@@ -67,6 +66,16 @@ def _flatten(values: dict[str, Any], prefix: str = "") -> dict[str, Any]:
         else:
             flat[f"{prefix}{key}"] = list(value) if isinstance(value, tuple) else value
     return flat
+
+
+def with_defaults(extractor: str, options: dict[str, Any]) -> dict[str, Any]:
+    """An extractor's recorded options with those added since they were recorded at their
+    defaults (what the extractor did before the option existed); unchanged when they are not
+    options of a known extractor."""
+    try:
+        return dataclasses.asdict(make_options(extractor, options))
+    except (CoralmeterError, TypeError):
+        return dict(options)
 
 
 def _differences(expected: dict[str, Any], found: dict[str, Any], prefix: str) -> list[str]:
@@ -113,7 +122,8 @@ class InputRecipe:
         extractor = meta.get("extractor")
         if extractor != self.extractor:
             return [f"extractor: model {self.extractor!r}, input {extractor!r}"]
-        return _differences(self.extractor_options, meta.get("settings", {}), "extractor_options.")
+        return _differences(with_defaults(extractor, self.extractor_options), with_defaults(extractor, meta.get("settings", {})),
+                            "extractor_options.")
 
     def scene_differences(self, scene: Scene) -> list[str]:
         """Fields in which ``scene`` was captured otherwise than the model's training scenes."""

@@ -100,6 +100,17 @@ def test_extract_dataset_writes_missing_and_skips_done(tmp_path, blob_scene):
     assert not list((root / "corals" / "a" / "points").glob(".*"))
 
 
+def test_extract_dataset_refuses_clouds_made_with_other_settings(tmp_path, blob_scene):
+    root = _dataset(tmp_path, blob_scene)
+    extract_dataset(root, "depth", progress=False)
+    before = Dataset(root).points_path("a", "depth").read_bytes()
+    with pytest.raises(CoralmeterError, match=r"other settings \(smooth_radius: 0.0 → 0.02\): delete"):
+        extract_dataset(root, "depth", options={"smooth_radius": 0.02}, progress=False)
+    assert Dataset(root).points_path("a", "depth").read_bytes() == before
+    # settings added since a cloud was made take their defaults: an older cloud is still done
+    assert extract_dataset(root, "depth", options={"smooth_radius": 0.0}, progress=False) == {"written": 0, "skipped": 2}
+
+
 def test_bad_input_gives_one_line_errors(tmp_path, blob_scene):
     with pytest.raises(CoralmeterError, match="does not exist"):
         extract_scene(tmp_path / "nowhere")

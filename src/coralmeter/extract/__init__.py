@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from coralmeter.errors import CoralmeterError
-from coralmeter.extract.base import ExtractOptions, Extractor, PointCloud
+from coralmeter.extract.base import RUNTIME_OPTIONS, ExtractOptions, Extractor, PointCloud
 from coralmeter.extract.carve import CarveOptions, extract_carve
 from coralmeter.extract.depth import DepthNoise, DepthOptions, extract_depth
 from coralmeter.extract.vggt import VGGTOptions, extract_vggt
@@ -77,6 +77,19 @@ def extract_scene(scene_dir: str | Path, extractor: str = "depth", **options: An
     return EXTRACTORS[extractor](scene_dir, resolved)
 
 
+def _settings_differences(path: Path, extractor: str, options: ExtractOptions) -> list[str]:
+    """How the settings recorded in an extracted cloud differ from ``options`` ("name: old → new")."""
+    recorded = PointCloud.load(path).meta.get("settings", {})
+    try:
+        # settings added since the cloud was made take their defaults: what the extractor did then
+        recorded = dataclasses.asdict(make_options(extractor, recorded))
+    except (CoralmeterError, TypeError):
+        return [f"settings {sorted(recorded)} unknown to this extractor"]
+    wanted = dataclasses.asdict(options)
+    return [f"{name}: {recorded.get(name)!r} → {wanted.get(name)!r}" for name in sorted(set(recorded) | set(wanted))
+            if name not in RUNTIME_OPTIONS and recorded.get(name) != wanted.get(name)]
+
+
 @dataclass
 class _Task:
     scene_dir: Path
@@ -96,7 +109,8 @@ def extract_dataset(dataset_root: str | Path, extractor: str, workers: int = 1, 
     """Write ``corals/<id>/points/<extractor>.npz`` for every coral that lacks it.
 
     Corals that already have the file are skipped; each file is written atomically, so an
-    interrupted run leaves only complete files and can simply be run again.
+    interrupted run leaves only complete files and can simply be run again. A file made with
+    other settings is not skipped silently: the run stops and says which settings differ.
 
     Args:
         dataset_root: the dataset folder.
@@ -110,7 +124,8 @@ def extract_dataset(dataset_root: str | Path, extractor: str, workers: int = 1, 
         ``{"written": n, "skipped": m}``.
 
     Raises:
-        CoralmeterError: for a missing dataset, a coral without a scene, or bad options.
+        CoralmeterError: for a missing dataset, a coral without a scene, bad options, or clouds
+            already there that were made with other settings.
     """
     dataset = Dataset(dataset_root).require()
     resolved = make_options(extractor, options)
@@ -118,6 +133,12 @@ def extract_dataset(dataset_root: str | Path, extractor: str, workers: int = 1, 
     for record in dataset.records():
         out_path = dataset.points_path(record.id, extractor)
         if out_path.is_file():
+            differences = _settings_differences(out_path, extractor, resolved)
+            if differences:
+                raise CoralmeterError(
+                    f"{out_path} was extracted with other settings ({'; '.join(differences)}): delete the dataset's "
+                    f"points/{extractor}.npz files to extract again, or extract into another dataset "
+                    f"(benchmarks/subset_dataset.py --link-scenes links the scenes)")
             skipped += 1
             continue
         scene_dir = dataset.scene_dir(record.id)

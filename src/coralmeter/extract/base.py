@@ -91,6 +91,8 @@ SELECTIONS = ("all", "top25")
 CONFIDENCE_FLOOR = 0.05
 """Lowest confidence a geometric extractor (depth, carve) gives a point, so that every confidence is positive."""
 DOWNSAMPLERS = ("voxel", "random")
+RUNTIME_OPTIONS = frozenset({"weights", "repo_id", "device", "chunk_size"})
+"""Extractor options that say how an extractor runs, not what it produces: never compared."""
 
 
 @dataclass
