@@ -104,17 +104,3 @@ def test_regressor_needs_the_descriptors_it_was_built_for():
     model = CoralRegressor("dgcnn", SMALL, n_descriptors=3)
     with pytest.raises(ValueError, match="needs \\(B, 3\\) descriptors"):
         model(torch.rand(1, 12, 4))
-
-
-def test_restandardised_descriptors_keep_the_function_and_lift_the_old_clamp():
-    torch.manual_seed(0)
-    model = CoralRegressor("dgcnn", SMALL, n_descriptors=3, descriptor_dim=4).double().eval()
-    model.set_descriptor_stats(torch.tensor([0.0, 1.0, -2.0]), torch.tensor([1.0, 0.5, 2.0]))
-    x = torch.rand(1, 12, 4, dtype=torch.float64)
-    inside = torch.tensor([[0.5, 1.2, -1.0]], dtype=torch.float64)
-    beyond = torch.tensor([[0.5, 1.2, 14.0]], dtype=torch.float64)   # 8 old σ off, 3 new σ
-    before_inside, before_beyond = model(x, inside)["volume"][0], model(x, beyond)["volume"][0]
-    model.restandardise_descriptors(torch.tensor([0.2, 1.1, 6.0]), torch.tensor([2.0, 1.0, 2.7]))
-    torch.testing.assert_close(model(x, inside)["volume"][0], before_inside)
-    assert model.descriptors_out_of_range(beyond[0].float()) == 0
-    assert not torch.allclose(model(x, beyond)["volume"][0], before_beyond)

@@ -121,27 +121,6 @@ class CoralRegressor(nn.Module):
         self.descriptor_mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
         self.descriptor_std.copy_(torch.as_tensor(std, dtype=torch.float32).clamp_min(1e-3))
 
-    @torch.no_grad()
-    def restandardise_descriptors(self, mean: Tensor, std: Tensor) -> None:
-        """Standardise descriptors with new statistics without changing what the network computes.
-
-        The first layer of each descriptor MLP is rewritten for the new standardisation
-        (``W' = W·diag(σ_new/σ_old)``, ``b' = b + W·(μ_new − μ_old)/σ_old``), so the outputs stay
-        the same for every input inside both clamps; inputs that lay beyond the old statistics'
-        clamp and inside the new one are no longer cut off. For fine-tuning on inputs unlike
-        the start model's (stereo clouds after rendered depth).
-        """
-        if not self.n_descriptors:
-            return
-        old_mean, old_std = self.descriptor_mean.clone(), self.descriptor_std.clone()
-        self.set_descriptor_stats(mean, std)
-        ratio = self.descriptor_std / old_std
-        shift = (self.descriptor_mean - old_mean) / old_std
-        for mlp in self.descriptor_mlps.values():
-            first = mlp[0]
-            first.bias.add_(first.weight @ shift)
-            first.weight.mul_(ratio[None, :])
-
     def descriptors_out_of_range(self, descriptors: Tensor) -> int:
         """How many descriptor values lie beyond ±``DESCRIPTOR_CLAMP`` training σ (where they are clamped).
 

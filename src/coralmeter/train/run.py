@@ -9,7 +9,6 @@ from pathlib import Path
 from typing import Any
 
 import lightning as L
-import numpy as np
 import torch
 from lightning.pytorch.callbacks import EarlyStopping, ModelCheckpoint
 from lightning.pytorch.loggers import CSVLogger
@@ -102,7 +101,7 @@ def train(dataset_root: str | Path, out: str | Path, config: TrainConfig, resume
     module = CoralModule(config.to_dict(), train_set.target_medians(), recipe.to_dict(),
                          None if stats is None else [stats[0].tolist(), stats[1].tolist()])
     if init_weights is not None:
-        _load_initial_weights(module, init_weights, config, stats)
+        _load_initial_weights(module, init_weights, config)
     train_loader = DataLoader(train_set, batch_size=config.batch_size, shuffle=True, collate_fn=collate,
                               num_workers=config.num_workers, drop_last=len(train_set) > config.batch_size)
     val_loader = DataLoader(val_set, batch_size=config.batch_size, collate_fn=collate, num_workers=config.num_workers)
@@ -142,23 +141,14 @@ def train(dataset_root: str | Path, out: str | Path, config: TrainConfig, resume
     return result
 
 
-def _load_initial_weights(module: CoralModule, path: str | Path, config: TrainConfig,
-                          stats: tuple[np.ndarray, np.ndarray] | None = None) -> None:
-    """The starting point of fine-tuning: another model's weights, which must be of this architecture.
-
-    With ``stats`` (the fine-tuning set's descriptor mean and std), the descriptors are then
-    standardised on the fine-tuning set, the start model's function kept
-    (:meth:`CoralRegressor.restandardise_descriptors`): descriptors of the new inputs that lie
-    beyond the start model's clamp would otherwise reach the heads cut off.
-    """
+def _load_initial_weights(module: CoralModule, path: str | Path, config: TrainConfig) -> None:
+    """The starting point of fine-tuning: another model's weights, which must be of this architecture."""
     start = load_model(path)
     if start.settings != config.model:
         raise CoralmeterError(f"--init-weights {path} is a {start.settings.backbone} of other settings than this "
                               "preset's model: fine-tune with the preset it was trained with")
     module.model.load_state_dict(start.network.state_dict())
-    if stats is not None:
-        module.model.restandardise_descriptors(torch.as_tensor(stats[0]), torch.as_tensor(stats[1]))
-    log.info("starting from the weights of %s%s", path, ", descriptors standardised on this set" if stats is not None else "")
+    log.info("starting from the weights of %s", path)
 
 
 def _add_calibration(checkpoint: Path, calibration: dict[str, float], trained_on: dict[str, Any]) -> None:
