@@ -102,7 +102,8 @@ def _extract_command(chosen: str) -> Callable[..., None]:
         """Turn every rendered coral's scene into a point cloud with confidence (points/<extractor>.npz).
 
         The options below are the chosen extractor's: 'coralmeter extract --extractor carve --help'
-        lists carve's.
+        lists carve's. Corals that have a cloud are skipped; clouds made with other options stop
+        the run, naming the options that differ.
 
         Args:
             dataset: the dataset folder.
