@@ -71,7 +71,8 @@ class DepthOptions(ExtractOptions):
     smooth_radius: float = 0.0
     """Smooth the capped cloud along its normals within balls of this radius, a fraction of the
     cloud's robust extent (0 = off; see :func:`smooth_along_normals`). For stereo depth, whose
-    noise thickens thin plates more than it thickens bulky colonies."""
+    noise thickens thin plates; no shipped model reads smoothed clouds (a photo model trained on
+    them did no better: BENCHMARKS.md, "0.22.0")."""
 
     def validate(self) -> None:
         super().validate()
