@@ -32,16 +32,7 @@ from coralmeter.extract import extract_scene, make_options
 from coralmeter.inference import default_checkpoint, load_model, predict_cloud
 from coralmeter.io.dataset import Dataset
 from coralmeter.io.scene import load_scene
-
-
-def _similarity(source: np.ndarray, target: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-    """Scale, rotation and translation taking ``source`` points onto ``target`` (least squares)."""
-    source_mean, target_mean = source.mean(axis=0), target.mean(axis=0)
-    u, s, vt = np.linalg.svd((target - target_mean).T @ (source - source_mean))
-    d = np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))])
-    rotation = u @ d @ vt
-    scale = float((s * np.diag(d)).sum() / ((source - source_mean) ** 2).sum())
-    return scale, rotation, target_mean - scale * rotation @ source_mean
+from coralmeter.reconstruct.sfm import similarity_between
 
 
 def _occupied(points: np.ndarray, lower: np.ndarray, extent: float, grid: int) -> int:
@@ -73,9 +64,9 @@ def main() -> None:
         truth_dir, photo_dir = source.scene_dir(coral), args.bench / coral / "scene"
         truth, photo = load_scene(truth_dir), load_scene(photo_dir)
         true_cameras = {frame.image_path.name: frame.camera for frame in truth.frames}
-        pairs = [(frame.camera.position, true_cameras[frame.image_path.name].position)
+        pairs = [(frame.camera, true_cameras[frame.image_path.name])
                  for frame in photo.frames if frame.image_path.name in true_cameras]
-        scale, rotation, shift = _similarity(np.array([p for p, _ in pairs]), np.array([t for _, t in pairs]))
+        scale, rotation, shift, _ = similarity_between([p for p, _ in pairs], [t for _, t in pairs])
         rendered = extract_scene(truth_dir, "depth", options=options)
         lower = rendered.points.min(axis=0)
         rng = np.random.default_rng(0)

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# The shipped photo model (src/coralmeter/weights/photos.pt), rebuilt from the shipped
-# rendered-depth model and nothing but its training meshes: photo-like renders → the photo
-# path → fine-tuning → σ calibrated on colonies captured as a user's are.
+# The photo model's data and a photo model of 168 colonies, built from the shipped rendered-depth
+# model and nothing but its training meshes: photo-like renders → the photo path → fine-tuning →
+# σ calibrated on colonies captured as a user's are. The shipped photos.pt (0.22.0) is trained on
+# these and photo_more.sh's 112 colonies.
 #
 #   bash benchmarks/photo_model.sh /work/data [PER_FORM]
 #
@@ -26,11 +27,8 @@ $CM reconstruct-dataset --source "$DATA/photo_cal" --out "$DATA/photo_cal_rec" -
 $CM reconstruct-dataset --source "$DATA/photo_train" --out "$DATA/photo_train_rec" --stereo fast --sfm-share 0.2 --workers 2
 $CM extract --dataset "$DATA/photo_train_rec" --extractor depth --workers 2
 $CM extract --dataset "$DATA/photo_cal_rec" --extractor depth --workers 2
-# Fine-tuned from the rendered-depth model: a few hundred photo-path colonies are too few to learn from scratch.
-if [ ! -f "$DATA/run_photos/weights.pt" ]; then
-    $CM train --dataset "$DATA/photo_train_rec" --preset cpu --init-weights src/coralmeter/weights/default.pt \
-        --lr 0.0005 --t-max 20 --max-epochs 20 --patience 6 --max-time-minutes 15 --out "$DATA/run_photos"
-fi
-$CM calibrate --checkpoint "$DATA/run_photos/weights.pt" --reference "$DATA/photo_train_rec" --reference-split train \
-    --fit "$DATA/photo_cal_rec" --out "$DATA/photos_calibrated.pt"
-echo "then: cp $DATA/photos_calibrated.pt src/coralmeter/weights/photos.pt"
+# Fine-tuned from the rendered-depth model (a few hundred photo-path colonies are too few to learn
+# from scratch), calibrated on photo_cal_rec and validated: photo_finetune.sh, which holds the
+# fine-tune's settings. The shipped photos.pt adds photo_more.sh's colonies (see README).
+bash "$(dirname "$0")/photo_finetune.sh" "$DATA" 168
+echo "the shipped model: bash benchmarks/photo_more.sh $DATA && TRAIN_SET=photo_train_all bash benchmarks/photo_finetune.sh $DATA more"

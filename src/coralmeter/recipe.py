@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from typing import Any, Iterable
 
 from coralmeter.errors import CoralmeterError
-from coralmeter.extract import make_options
+from coralmeter.extract import with_defaults
 from coralmeter.extract.base import RUNTIME_OPTIONS, PointCloud
 from coralmeter.io.scene import RENDER_KEY, Scene
 from coralmeter.render.base import RenderConfig
@@ -66,16 +66,6 @@ def _flatten(values: dict[str, Any], prefix: str = "") -> dict[str, Any]:
         else:
             flat[f"{prefix}{key}"] = list(value) if isinstance(value, tuple) else value
     return flat
-
-
-def with_defaults(extractor: str, options: dict[str, Any]) -> dict[str, Any]:
-    """An extractor's recorded options with those added since they were recorded at their
-    defaults (what the extractor did before the option existed); unchanged when they are not
-    options of a known extractor."""
-    try:
-        return dataclasses.asdict(make_options(extractor, options))
-    except (CoralmeterError, TypeError):
-        return dict(options)
 
 
 def _differences(expected: dict[str, Any], found: dict[str, Any], prefix: str) -> list[str]:

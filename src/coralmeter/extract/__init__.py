@@ -33,7 +33,7 @@ EXTRACTOR_OPTIONS: Registry[type[ExtractOptions]] = Registry("extractor", {"dept
 
 __all__ = [
     "EXTRACTORS", "EXTRACTOR_OPTIONS", "CarveOptions", "DepthNoise", "DepthOptions", "ExtractOptions", "PointCloud",
-    "VGGTOptions", "extract_dataset", "extract_scene", "make_options",
+    "VGGTOptions", "extract_dataset", "extract_scene", "make_options", "with_defaults",
 ]
 
 
@@ -77,14 +77,19 @@ def extract_scene(scene_dir: str | Path, extractor: str = "depth", **options: An
     return EXTRACTORS[extractor](scene_dir, resolved)
 
 
+def with_defaults(extractor: str, options: dict[str, Any]) -> dict[str, Any]:
+    """An extractor's recorded options with those added since they were recorded at their
+    defaults (what the extractor did before the option existed); unchanged when they are not
+    options of a known extractor."""
+    try:
+        return dataclasses.asdict(make_options(extractor, options))
+    except (CoralmeterError, TypeError):
+        return dict(options)
+
+
 def _settings_differences(path: Path, extractor: str, options: ExtractOptions) -> list[str]:
     """How the settings recorded in an extracted cloud differ from ``options`` ("name: old → new")."""
-    recorded = PointCloud.load(path).meta.get("settings", {})
-    try:
-        # settings added since the cloud was made take their defaults: what the extractor did then
-        recorded = dataclasses.asdict(make_options(extractor, recorded))
-    except (CoralmeterError, TypeError):
-        return [f"settings {sorted(recorded)} unknown to this extractor"]
+    recorded = with_defaults(extractor, PointCloud.load(path).meta.get("settings", {}))
     wanted = dataclasses.asdict(options)
     return [f"{name}: {recorded.get(name)!r} → {wanted.get(name)!r}" for name in sorted(set(recorded) | set(wanted))
             if name not in RUNTIME_OPTIONS and recorded.get(name) != wanted.get(name)]
