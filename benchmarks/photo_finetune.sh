@@ -28,7 +28,7 @@ if [ $# -gt 0 ]; then
 fi
 if [ ! -f "$DATA/run_photos_$TAG/weights.pt" ]; then
     $CM train --dataset "$TRAIN" --preset cpu --init-weights src/coralmeter/weights/default.pt \
-        --lr 0.0005 --t-max "${EPOCHS:-20}" --max-epochs "${EPOCHS:-20}" --patience 6 --max-time-minutes 15 --out "$DATA/run_photos_$TAG"
+        --lr 0.0005 --t-max "${EPOCHS:-20}" --max-epochs "${EPOCHS:-20}" --patience 6 --max-time-minutes 30 --out "$DATA/run_photos_$TAG"
 fi
 $CM calibrate --checkpoint "$DATA/run_photos_$TAG/weights.pt" --reference "$TRAIN" --reference-split train \
     --fit "$CAL" --out "$DATA/photos_$TAG.pt"
