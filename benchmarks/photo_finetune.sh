@@ -11,7 +11,8 @@
 # eval_train_TAG (the fine-tune's own colonies: what it could fit). Resumable. Measure the chosen
 # model on the test colonies afterwards: benchmarks/photos.py ... --photo-model DATA/photos_TAG.pt.
 # TRAIN_SET names another training set under DATA (default photo_train_rec; see photo_more.sh), EPOCHS the
-# fine-tune's length (default 20; the cosine schedule spans it).
+# fine-tune's length (default 20; the cosine schedule spans it) and TRAIN_ARGS further options of `coralmeter
+# train` (e.g. "--volume-loss loss6").
 source "$(dirname "$0")/photo_common.sh" "$@"
 TAG=${2:?give a name for the variant}
 shift 2
@@ -28,7 +29,7 @@ if [ $# -gt 0 ]; then
 fi
 if [ ! -f "$DATA/run_photos_$TAG/weights.pt" ]; then
     $CM train --dataset "$TRAIN" --preset cpu --init-weights src/coralmeter/weights/default.pt \
-        --lr 0.0005 --t-max "${EPOCHS:-20}" --max-epochs "${EPOCHS:-20}" --patience 6 --max-time-minutes 30 --out "$DATA/run_photos_$TAG"
+        --lr 0.0005 --t-max "${EPOCHS:-20}" --max-epochs "${EPOCHS:-20}" --patience 6 --max-time-minutes 30 ${TRAIN_ARGS:-} --out "$DATA/run_photos_$TAG"
 fi
 $CM calibrate --checkpoint "$DATA/run_photos_$TAG/weights.pt" --reference "$TRAIN" --reference-split train \
     --fit "$CAL" --out "$DATA/photos_$TAG.pt"
