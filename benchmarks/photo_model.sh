@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # The photo model's data and a photo model of 168 colonies, built from the shipped rendered-depth
 # model and nothing but its training meshes: photo-like renders → the photo path → fine-tuning →
-# σ calibrated on colonies captured as a user's are. The shipped photos.pt (0.22.0) is trained on
-# these and photo_more.sh's 112 colonies.
+# σ calibrated on colonies captured as a user's are. The shipped photos.pt (0.23.0) is trained on
+# these and photo_more.sh's two further batches (112 and 168 colonies).
 #
 #   bash benchmarks/photo_model.sh /work/data [PER_FORM]
 #
@@ -31,4 +31,4 @@ $CM extract --dataset "$DATA/photo_cal_rec" --extractor depth --workers 2
 # from scratch), calibrated on photo_cal_rec and validated: photo_finetune.sh, which holds the
 # fine-tune's settings. The shipped photos.pt adds photo_more.sh's colonies (see README).
 bash "$(dirname "$0")/photo_finetune.sh" "$DATA" 168
-echo "the shipped model: bash benchmarks/photo_more.sh $DATA && TRAIN_SET=photo_train_all bash benchmarks/photo_finetune.sh $DATA more"
+echo "the shipped model: bash benchmarks/photo_more.sh $DATA 16 && BATCH=photo_train_more2 ALL=photo_train_all2 bash benchmarks/photo_more.sh $DATA 24 && TRAIN_SET=photo_train_all2 bash benchmarks/photo_finetune.sh $DATA more2"

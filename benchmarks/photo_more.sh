@@ -7,6 +7,12 @@
 #   bash benchmarks/photo_more.sh /work/data [PER_FORM]
 #   TRAIN_SET=photo_train_all bash benchmarks/photo_finetune.sh /work/data more
 #
+# The shipped photos.pt (0.23.0) took two batches:
+#
+#   bash benchmarks/photo_more.sh /work/data 16
+#   BATCH=photo_train_more2 ALL=photo_train_all2 bash benchmarks/photo_more.sh /work/data 24
+#   TRAIN_SET=photo_train_all2 bash benchmarks/photo_finetune.sh /work/data more2
+#
 # BATCH names the batch (default photo_train_more; a second one e.g. photo_train_more2) and ALL
 # the merged set (default photo_train_all): it holds photo_train_rec and every
 # DATA/photo_train_more*_rec that exists.
