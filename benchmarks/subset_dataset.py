@@ -11,7 +11,8 @@ that N subsets with K = 0 … N-1 share no coral (each can then be rendered anot
 ``--exclude DIR…`` leaves out the corals of other datasets (a calibration set beside a training set);
 ``--ids ID…`` keeps only the corals named; ``--link-scenes`` links each coral's scene folder
 too, so that a rendered or reconstructed set can be extracted again with other options without
-copying its images and depth maps.
+copying its images and depth maps; ``--scenes-from BENCH`` links ``BENCH/<id>/scene`` instead (the
+scenes ``benchmarks/photos.py`` reconstructed from the colonies' photos; corals without one are left out).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ def main() -> None:
     parser.add_argument("--exclude", type=Path, nargs="*", default=[], help="datasets whose corals are left out")
     parser.add_argument("--ids", nargs="*", help="only these corals")
     parser.add_argument("--link-scenes", action="store_true", help="link each coral's scene folder as well")
+    parser.add_argument("--scenes-from", type=Path, help="link BENCH/<id>/scene (a photos.py output) as each coral's scene")
     args = parser.parse_args()
     try:
         part, parts = (int(v) for v in args.part.split("/"))
@@ -49,6 +51,8 @@ def main() -> None:
     for record in source.records():
         if record.split not in args.splits or record.id in excluded or (args.ids and record.id not in args.ids):
             continue
+        if args.scenes_from and not (args.scenes_from / record.id / "scene" / "transforms.json").is_file():
+            continue
         place[record.morphology] += 1
         if (place[record.morphology] - 1) % parts != part:
             continue
@@ -63,13 +67,16 @@ def main() -> None:
         if not link.exists():
             os.symlink(source.mesh_path(record.id).resolve(), link)
         scene = out.scene_dir(record.id)
-        if args.link_scenes and not scene.exists():
+        if args.scenes_from and not scene.exists():
+            os.symlink((args.scenes_from / record.id / "scene").resolve(), scene)
+        elif args.link_scenes and not scene.exists():
             if not source.scene_dir(record.id).is_dir():
                 raise SystemExit(f"{record.id} has no scene in {source.root}: render or reconstruct it first")
             os.symlink(source.scene_dir(record.id).resolve(), scene)
     out.write_records(chosen)
     out.write_info({"subset_of": str(source.root), "splits": args.splits, "per_form": args.per_form,
-                    "part": args.part, "scenes_linked": args.link_scenes})
+                    "part": args.part, "scenes_linked": args.link_scenes,
+                    "scenes_from": None if args.scenes_from is None else str(args.scenes_from)})
     print(f"{len(chosen)} corals in {out.root}: " + ", ".join(f"{form} {n}" for form, n in sorted(per_form.items())))
 
 
