@@ -111,6 +111,18 @@ def test_pipeline_end_to_end(small_dataset, tmp_path, capsys):
         rows = list(csv.DictReader(handle))
     assert len(rows) == SPLITS.count("test")
     assert all(float(row["novelty"]) >= 0 and float(row["shape_novelty"]) >= 0 for row in rows)
+    # a second model's disagreement as two more features: it travels by name and predict runs it
+    shutil.copy(result.weights, tmp_path / "other.pt")
+    assert main(["calibrate", "--fit", str(small_dataset), "--reference", str(small_dataset), "--reference-split", "all",
+                 "--checkpoint", str(result.weights), "--second-opinion", str(tmp_path / "other.pt"),
+                 "--out", str(tmp_path / "paired.pt")]) == 0
+    capsys.readouterr()
+    assert main(["predict", str(scene), "--checkpoint", str(tmp_path / "paired.pt"), "--json"]) == 0
+    answer = json.loads(capsys.readouterr().out)
+    assert answer["units"] == "normalized" and answer["novelty"]["second_opinion"]["volume"] == pytest.approx(answer["volume"])
+    (tmp_path / "other.pt").unlink()
+    assert main(["predict", str(scene), "--checkpoint", str(tmp_path / "paired.pt")]) == 2
+    assert "neither beside it nor among the shipped weights" in capsys.readouterr().err
     assert main(["calibrate", "--fit", str(small_dataset), "--reference", str(small_dataset),
                  "--checkpoint", str(result.weights), "--out", str(tmp_path / "few.pt")]) == 2
     assert "reference set needs more than" in capsys.readouterr().err

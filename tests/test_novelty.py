@@ -15,8 +15,8 @@ from coralmeter.inputs import Z_90
 from coralmeter.models.descriptors import model_descriptors
 from coralmeter.models.regressor import build_regressor
 from coralmeter.models.settings import ModelSettings
-from coralmeter.novelty import (FEATURES, CalibrationRow, EmbeddingReference, Novelty, coverage, fit_alarm_widening,
-                                fit_shape_alarm, fit_widening, one_sidedness)
+from coralmeter.novelty import (FAR_DISAGREEMENT, FEATURES, CalibrationRow, EmbeddingReference, Novelty, coverage,
+                                disagreement, fit_alarm_widening, fit_shape_alarm, fit_widening, one_sidedness)
 from coralmeter.recipe import InputRecipe
 from coralmeter.trust import novelty_warnings
 
@@ -379,3 +379,74 @@ def test_unlike_sources_fit_the_alarm_widening_and_nothing_else():
     assert report["val"]["volume"]["coverage_before"] == report["val"]["volume"]["coverage_after"] == 1.0
     fit_novelty(novelty, rows, {"volume": 1.0, "surface_area": 1.0}, keep_widening=True)
     assert novelty.alarm_widening is None  # without unlike sources σ does not widen with the alarm
+
+
+def test_the_disagreement_is_the_distance_of_the_log_answers():
+    far = disagreement({"volume": 2.0, "surface_area": 3.0}, {"volume": 1.0, "surface_area": 3.0 * math.e})
+    assert far["volume"] == pytest.approx(math.log(2.0)) and far["surface_area"] == pytest.approx(1.0)
+    assert disagreement({"volume": 1.0, "surface_area": 1.0}, {"volume": -0.1, "surface_area": 1.0})["volume"] == FAR_DISAGREEMENT
+    novelty = Novelty.from_reference(_reference(), trained_views=30)
+    features = novelty.features(np.zeros(6), 30, disagreement={"volume": 0.3, "surface_area": 0.2})
+    assert list(features[FEATURES.index("second_volume"):]) == pytest.approx([0.3, 0.2])
+    assert list(novelty.features(np.zeros(6), 30)[FEATURES.index("second_volume"):]) == [0.0, 0.0]
+
+
+def _second_model() -> LoadedModel:
+    """Another network, its prior twice the volume: it reads every cloud otherwise."""
+    torch.manual_seed(5)
+    network = build_regressor(SETTINGS)
+    network.set_target_prior(volume=0.1, surface_area=1.5)
+    network.eval()
+    return LoadedModel(network=network, settings=SETTINGS, recipe=RECIPE, calibrated=True)
+
+
+def test_sigma_widens_with_a_second_models_disagreement_and_travels_with_the_file(tmp_path):
+    model, second = _widened(_model()), _second_model()
+    cloud = _cloud(seed=99)
+    alone = predict_cloud(model, cloud)
+    weights = {t: [0.0] * 5 + [0.8, 0.4] for t in ("volume", "surface_area")}
+    model.novelty.weights = weights
+    model.novelty.second_opinion = "second.pt"
+    model.second = second
+    paired = predict_cloud(model, cloud)
+    theirs = predict_cloud(second, cloud, calibrated=False)
+    assert paired.volume == alone.volume and paired.surface_area == alone.surface_area  # μ untouched
+    assert paired.novelty["second_opinion"]["volume"] == pytest.approx(theirs.volume)
+    expected = disagreement({"volume": paired.volume, "surface_area": paired.surface_area},
+                            {"volume": theirs.volume, "surface_area": theirs.surface_area})
+    assert expected["volume"] > 0.05
+    features = model.novelty.features(standardised_descriptors(model, model_descriptors(SETTINGS, cloud)), 30,
+                                      disagreement=expected)
+    for target in ("volume", "surface_area"):
+        relative = model.novelty.relative_std(target, paired.network_std[target] / getattr(paired, target), features)
+        assert getattr(paired, f"{target}_std") == pytest.approx(relative * getattr(paired, target))
+    assert paired.volume_std > alone.volume_std * 0.999 and alone.novelty["second_opinion"] is None
+
+    # the second model is found beside the file (and, failing that, among the shipped weights), under its name
+    export_weights(second, tmp_path / "second.pt")
+    export_weights(model, tmp_path / "paired.pt")
+    loaded = load_model(tmp_path / "paired.pt")
+    assert loaded.second is not None and loaded.second.second is None
+    reloaded = predict_cloud(loaded, cloud)
+    assert (reloaded.volume_std, reloaded.surface_area_std) == pytest.approx((paired.volume_std, paired.surface_area_std))
+    assert reloaded.novelty["second_opinion"]["checkpoint"] == str(tmp_path / "second.pt")
+    (tmp_path / "second.pt").unlink()
+    with pytest.raises(CoralmeterError, match="second model, second.pt, which is neither beside it"):
+        load_model(tmp_path / "paired.pt")
+    # a widening of the previous version reads no second model: its two features weigh nothing
+    model.novelty.weights = {t: [0.3, 0.2, 0.5, 0.6, 0.1] for t in ("volume", "surface_area")}
+    assert model.novelty.relative_std("volume", 0.1, features) == pytest.approx(
+        model.novelty.relative_std("volume", 0.1, np.concatenate([features[:5], [0.0, 0.0]])))
+
+
+def test_calibrate_refuses_a_second_opinion_it_would_not_find_or_not_fit(tmp_path):
+    export_weights(_widened(_model()), tmp_path / "model.pt")
+    (tmp_path / "elsewhere").mkdir()
+    export_weights(_second_model(), tmp_path / "elsewhere" / "other.pt")
+    with pytest.raises(CoralmeterError, match="give one of them"):
+        calibrate(tmp_path / "model.pt", tmp_path, [tmp_path], tmp_path / "out.pt", keep_widening=True,
+                  second_opinion=tmp_path / "elsewhere" / "other.pt")
+    with pytest.raises(CoralmeterError, match="neither beside it"):
+        calibrate(tmp_path / "model.pt", tmp_path, [tmp_path], tmp_path / "out.pt",
+                  second_opinion=tmp_path / "elsewhere" / "other.pt")
+    assert not (tmp_path / "out.pt").exists()

@@ -240,7 +240,8 @@ def filter_corals(run: Path, dataset: Path, out: Path, share: float = 0.03,
 
 def calibrate(fit: list[Path], reference: Path, out: Path, checkpoint: Optional[Path] = None,
               reference_split: Literal[SPLITS + ("all",)] = "train", fit_split: Literal[SPLITS + ("all",)] = "all",
-              keep_widening: bool = False, unlike: Optional[list[Path]] = None) -> None:
+              keep_widening: bool = False, unlike: Optional[list[Path]] = None,
+              second_opinion: Optional[Path] = None) -> None:
     """Fit how σ widens for inputs unlike the training set; write the calibrated model.
 
     Args:
@@ -258,12 +259,15 @@ def calibrate(fit: list[Path], reference: Path, out: Path, checkpoint: Optional[
         unlike: calibration datasets of sources unlike the training corals (e.g. Infinigen corals of
             seeds >= 10 000): their colonies and --fit's that raise unfamiliar_shape fit how much σ widens
             when it is raised; they fit nothing else (without them σ does not widen with the alarm).
+        second_opinion: a second model trained on other inputs (e.g. the shipped default.pt beside a photo
+            model): σ also widens with how far its answer lies from the model's; predict runs it too, so it
+            must stay beside --out or among the shipped weights.
     """
     from coralmeter.evaluate.calibrate import calibrate as run_calibration
     from coralmeter.inference import load_model
 
     report = run_calibration(checkpoint, reference, fit, out, reference_split=reference_split, fit_split=fit_split,
-                             keep_widening=keep_widening, unlike=unlike or [])
+                             keep_widening=keep_widening, unlike=unlike or [], second_opinion=second_opinion)
     print(f"{'source':24s} {'n':>4s}  volume 90% coverage  area 90% coverage  unfamiliar_shape")
     for source, entry in report.items():
         v, a = entry["volume"], entry["surface_area"]

@@ -26,7 +26,7 @@ from coralmeter.io.atomic import atomic_path
 from coralmeter.io.scene import Scene
 from coralmeter.models.descriptors import DescriptorCache, descriptor_groups, model_descriptors
 from coralmeter.models.settings import ModelSettings
-from coralmeter.novelty import Novelty, one_sidedness
+from coralmeter.novelty import Novelty, disagreement, one_sidedness
 from coralmeter.recipe import InputRecipe
 
 log = logging.getLogger(__name__)
@@ -66,6 +66,7 @@ class LoadedModel:
         train_config: the resolved training config, as a dict.
         novelty: the reference set and σ widening for unlike inputs (``coralmeter calibrate``);
             None: σ is the network's times ``calibration``.
+        second: the second model whose disagreement widens σ (:attr:`Novelty.second_opinion`), or None.
     """
 
     network: torch.nn.Module
@@ -77,6 +78,7 @@ class LoadedModel:
     trained_on: dict[str, Any] = field(default_factory=dict)
     train_config: dict[str, Any] = field(default_factory=dict)
     novelty: Novelty | None = None
+    second: LoadedModel | None = None
 
 
 def model_record(settings: ModelSettings, recipe: InputRecipe, target_prior: dict[str, float],
@@ -126,12 +128,30 @@ def _read(path: Path) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
     raise CoralmeterError(not_ours)
 
 
-def load_model(path: str | Path | None = None) -> LoadedModel:
+def second_opinion_path(model_path: str | Path, name: str) -> Path:
+    """Where a model's second model ``name`` lies: beside the model's file, else among the shipped weights.
+
+    Raises:
+        CoralmeterError: when it is in neither place.
+    """
+    for folder in (Path(model_path).parent, default_checkpoint().parent):
+        if (folder / name).is_file():
+            return folder / name
+    raise CoralmeterError(f"{model_path} widens σ by the disagreement of a second model, {name}, which is neither "
+                          f"beside it nor among the shipped weights: put {name} beside it, or recalibrate it without "
+                          "--second-opinion")
+
+
+def load_model(path: str | Path | None = None, second: bool = True) -> LoadedModel:
     """Load exported weights (``.pt``) or a Lightning checkpoint (``.ckpt``); None = the shipped model.
+
+    Args:
+        second: also load the second model its σ widening reads (:attr:`Novelty.second_opinion`).
 
     Raises:
         CoralmeterError: for a missing, corrupt or foreign file, a recipe this version cannot
-            honour (descriptor groups of another version), or weights of another architecture.
+            honour (descriptor groups of another version), or weights of another architecture;
+            or a second model that cannot be found.
     """
     path = Path(path) if path is not None else default_checkpoint()
     if not path.is_file():
@@ -165,11 +185,14 @@ def load_model(path: str | Path | None = None) -> LoadedModel:
     if isinstance(record.get("novelty"), dict) and novelty is None:
         log.warning("%s has a σ widening of another version: σ is not widened for unlike inputs (rerun 'coralmeter "
                     "calibrate')", path)
+    other = None
+    if second and novelty is not None and novelty.second_opinion:
+        other = load_model(second_opinion_path(path, novelty.second_opinion), second=False)
     return LoadedModel(network=network, settings=settings, recipe=recipe,
                        calibration={t: float((calibration or {}).get(t, 1.0)) for t in TARGETS},
                        calibrated=calibration is not None, source=str(path),
                        trained_on=dict(record.get("trained_on", {})), train_config=dict(record.get("train_config", {})),
-                       novelty=novelty)
+                       novelty=novelty, second=other)
 
 
 def export_weights(model: LoadedModel, path: str | Path) -> None:
@@ -199,10 +222,11 @@ class Prediction:
     n_descriptors: int = 0
     novelty: dict[str, Any] | None = None
     """With a σ widening: ``{"descriptor_distance", "embedding_distance", "views", "one_sided", "extractor_forced", "widening": {target: factor},
-    "beyond_calibration": [feature, ...], "unfamiliar_shape", "shape_alarm", "alarm_widening": {target: factor} | None}``
+    "beyond_calibration": [feature, ...], "unfamiliar_shape", "shape_alarm", "alarm_widening": {target: factor} | None,
+    "second_opinion": {"checkpoint", target: μ} | None}``
     (the distance in units of a typical training coral's; the scene's views and one-sidedness,
     None without a scene, when they count as the training scenes'; the factor by which σ was
-    widened in all, and the part of it the shape alarm gave)."""
+    widened in all, and the part of it the shape alarm gave; the second model's normalised answers)."""
     network_std: dict[str, float] | None = None
     """Per target, the network's σ (its variance plus the passes' spread) before any calibration."""
     embedding: np.ndarray | None = field(default=None, repr=False, compare=False)
@@ -272,8 +296,10 @@ def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: 
         views, one_sided = capture_geometry(scene, cloud.centre)
         forced = cloud.meta.get("extractor") != recipe.extractor
         standard = None if descriptors is None else standardised_descriptors(model, descriptors[0].numpy())
+        second = second_answer(model, cloud, passes, seed, scene, cache)
         features = model.novelty.features(standard, model.novelty.trained_views if views is None else views, one_sided,
-                                          forced=forced, embedding=embedding)
+                                          forced=forced, embedding=embedding,
+                                          disagreement=None if second is None else disagreement(values, second))
         unfamiliar = model.novelty.unfamiliar_shape(features)
         widening = {}
         for target in TARGETS:
@@ -287,7 +313,21 @@ def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: 
                    "beyond_calibration": model.novelty.beyond_calibration(features),
                    "unfamiliar_shape": unfamiliar, "shape_alarm": model.novelty.shape_alarm,
                    "alarm_widening": dict(model.novelty.alarm_widening) if unfamiliar and model.novelty.alarm_widening
-                   else None}
+                   else None,
+                   "second_opinion": None if second is None else {"checkpoint": model.second.source, **second}}
     return Prediction(n_points=len(cloud), descriptors_out_of_range=outside,
                       n_descriptors=0 if descriptors is None else int(descriptors.shape[-1]), novelty=novelty,
                       network_std=network_std, embedding=embedding, **values)
+
+
+def second_answer(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: int = 0,
+                  scene: Scene | str | Path | None = None, cache: DescriptorCache | None = None) -> dict[str, float] | None:
+    """The normalised μ of each target that ``model``'s second model gives the same cloud (None without one).
+
+    The second model reads the cloud as it is, made by the first model's recipe: its answer is a
+    check on the first one's, not a measurement of its own.
+    """
+    if model.second is None:
+        return None
+    other = predict_cloud(model.second, cloud, passes=passes, seed=seed, calibrated=False, scene=scene, cache=cache)
+    return {target: float(getattr(other, target)) for target in TARGETS}

@@ -22,7 +22,12 @@ prediction can be unlike the training set in:
   standardised, whitened on their leading principal axes, :data:`K_NEIGHBOURS` nearest, in
   units of the typical such distance, minus one, clipped at 0). The hand-made descriptors
   miss shapes the generator never makes (a hollow tube, a table on a stem: within a source the
-  error falls as their distance grows); the network's own features see more of the shape.
+  error falls as their distance grows); the network's own features see more of the shape;
+* ``second_volume``, ``second_area``: how far a second model, trained on other inputs, reads the
+  same cloud otherwise (:attr:`Novelty.second_opinion`, e.g. the rendered-depth model beside the
+  photo model): ``|log(μ_other / μ)|`` of each target (0 without a second model). Two models that
+  learnt from other clouds agree on colonies like both training sets and part where the colony,
+  or its capture, is unlike them; the part they do not share is what neither alone can see.
 
 The relative σ then becomes ``sqrt((c·s)² + Σ_j (w_j·f_j)²)`` per target, where ``s`` is the
 network's own relative σ (its variance plus the spread of the passes, over μ), ``f_j`` the
@@ -60,10 +65,12 @@ from scipy.spatial import cKDTree
 from coralmeter.errors import CoralmeterError
 from coralmeter.inputs import TARGETS, Z_90
 
-VERSION = 4
-FEATURES = ("descriptors", "views", "one_sided", "extractor_forced", "embedding")
+VERSION = 5
+FEATURES = ("descriptors", "views", "one_sided", "extractor_forced", "embedding", "second_volume", "second_area")
 """The novelty features, in the order of :attr:`Novelty.weights`."""
-EARLIER_FEATURES = {3: FEATURES[:4]}
+SECOND_FEATURES = {"volume": "second_volume", "surface_area": "second_area"}
+"""Per target, the feature of the second model's disagreement."""
+EARLIER_FEATURES = {3: FEATURES[:4], 4: FEATURES[:5]}
 """The features of earlier record versions that still load (the later features weigh 0 there)."""
 K_NEIGHBOURS = 5
 EMBEDDING_AXES = 32
@@ -76,6 +83,8 @@ SHAPE_ALARM_QUANTILE = 0.95
 """Share of the calibration corals captured like the training scenes below :attr:`Novelty.shape_alarm`."""
 ALIKE_ONE_SIDED = 0.1
 """A capture more one-sided than the training scenes by more than this is not captured like them."""
+FAR_DISAGREEMENT = 3.0
+"""The disagreement given to an answer that is not positive (a factor of e³ ≈ 20)."""
 SHAPE_ALARM_MIN_CORALS = 20
 """Fewer calibration corals captured like the training scenes than this: no shape alarm."""
 ALARM_WIDENING_MIN_CORALS = 5
@@ -165,6 +174,9 @@ class Novelty:
             scenes is an unfamiliar shape (None: not fitted, never raised).
         alarm_widening: per target, the factor on σ of an input that is an unfamiliar shape
             (None: not fitted, σ is not widened by the alarm).
+        second_opinion: the file name of the second model whose disagreement widens σ, looked for
+            beside this model's file and then among the shipped weights (None: no second model).
+            Its μ must stay what it was at calibration: recalibrate after retraining it.
     """
 
     reference: np.ndarray
@@ -178,6 +190,7 @@ class Novelty:
     embedding: EmbeddingReference | None = None
     shape_alarm: float | None = None
     alarm_widening: dict[str, float] | None = None
+    second_opinion: str | None = None
 
     def __post_init__(self) -> None:
         self.reference = np.asarray(self.reference, dtype=np.float32)
@@ -205,14 +218,17 @@ class Novelty:
         return self.embedding.distance(embedding)
 
     def features(self, standardised: np.ndarray | None, views: int, one_sided: float | None = None,
-                 forced: bool = False, embedding: np.ndarray | None = None) -> np.ndarray:
-        """The :data:`FEATURES` of one input (descriptors, one-sidedness or embedding None: that feature is 0)."""
+                 forced: bool = False, embedding: np.ndarray | None = None,
+                 disagreement: dict[str, float] | None = None) -> np.ndarray:
+        """The :data:`FEATURES` of one input (descriptors, one-sidedness, embedding or the second model's
+        ``disagreement`` (:func:`disagreement`) None: that feature is 0)."""
         distance = 0.0 if standardised is None else max(0.0, self.descriptor_distance(standardised) - 1.0)
         few = max(0.0, math.log(self.trained_views / max(int(views), 1)))
         sided = 0.0 if one_sided is None else max(0.0, float(one_sided) - self.trained_one_sided)
         seen = self.embedding_distance(embedding)
         unlike = 0.0 if seen is None else max(0.0, seen - 1.0)
-        return np.array([distance, few, sided, float(bool(forced)), unlike])
+        second = [float((disagreement or {}).get(target, 0.0)) for target in SECOND_FEATURES]
+        return np.array([distance, few, sided, float(bool(forced)), unlike, *second])
 
     def relative_std(self, target: str, network_relative: float, features: np.ndarray, alarm: bool = True) -> float:
         """The widened relative σ (σ / μ) of one target (features capped at :attr:`feature_max`; times
@@ -248,7 +264,8 @@ class Novelty:
                 "feature_max": None if self.feature_max is None else list(map(float, self.feature_max)),
                 "embedding": None if self.embedding is None else self.embedding.to_dict(),
                 "shape_alarm": self.shape_alarm,
-                "alarm_widening": None if self.alarm_widening is None else dict(self.alarm_widening)}
+                "alarm_widening": None if self.alarm_widening is None else dict(self.alarm_widening),
+                "second_opinion": self.second_opinion}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Novelty | None:
@@ -266,7 +283,18 @@ class Novelty:
                    embedding=None if embedding is None else EmbeddingReference.from_dict(embedding),
                    shape_alarm=None if data.get("shape_alarm") is None else float(data["shape_alarm"]),
                    alarm_widening=None if data.get("alarm_widening") is None
-                   else {t: float(v) for t, v in data["alarm_widening"].items()})
+                   else {t: float(v) for t, v in data["alarm_widening"].items()},
+                   second_opinion=data.get("second_opinion"))
+
+
+def disagreement(mean: dict[str, float], other: dict[str, float]) -> dict[str, float]:
+    """Per target, ``|log(other / mean)|``: how far a second model's answer lies from this one's (either
+    answer not positive: :data:`FAR_DISAGREEMENT`)."""
+    far = {}
+    for target in SECOND_FEATURES:
+        a, b = float(mean[target]), float(other[target])
+        far[target] = abs(math.log(b / a)) if a > 0 and b > 0 else FAR_DISAGREEMENT
+    return far
 
 
 def _per_feature(values: Sequence[float] | np.ndarray) -> np.ndarray:

@@ -14,7 +14,7 @@ Each warning is ``{"code": ..., "message": ...}`` with a stable short code:
 | ``capture_differs`` | the scene was captured otherwise than the training scenes (render settings) |
 | ``points_filtered`` | most points were dropped as outliers before the colony's size was measured |
 | ``out_of_range`` | descriptors of the capture lie beyond the training set's range (clamped at ±5σ) |
-| ``unfamiliar`` | the input is far from the training corals (descriptors, views), so σ was widened more than ×1.5 (apart from the shape alarm's widening) |
+| ``unfamiliar`` | the input is far from the training corals (descriptors, views, a second model's disagreement), so σ was widened more than ×1.5 (apart from the shape alarm's widening) |
 | ``beyond_calibration`` | the input lies farther from the training corals than any calibration coral did: σ widened only as far as calibrated, and may be too small |
 | ``unfamiliar_shape`` | captured like the training scenes, yet what the network makes of the colony lies farther from its training corals than 95 % of the calibration corals captured so: μ and σ may both be wrong |
 | ``sigma_uncalibrated`` | the checkpoint's σ was never calibrated |
@@ -26,6 +26,8 @@ them, is refused instead (:class:`~coralmeter.errors.CoralmeterError`).
 """
 
 from __future__ import annotations
+
+from pathlib import Path
 
 from coralmeter.errors import CoralmeterError
 from coralmeter.extract.base import PointCloud
@@ -174,9 +176,21 @@ def novelty_warnings(prediction: Prediction) -> list[WarningEntry]:
     why = [] if distance is None else [f"its descriptors lie {distance:.1f}× as far from the training corals as "
                                        "they lie from each other"]
     why += [] if seen is None else [f"what the network makes of it lies {seen:.1f}× as far from what it makes of them"]
+    why += _second_opinion(novelty.get("second_opinion"), prediction)
     return [warning("unfamiliar", f"σ widened ×{widening['volume']:.1f} (volume) and ×{widening['surface_area']:.1f} "
                                   f"(area) because the input is unlike the training set"
                                   + (": " + "; ".join(why) if why else ""))] + found
+
+
+def _second_opinion(second: dict | None, prediction: Prediction) -> list[str]:
+    """The reason a second model's answer gives, when it lies more than 10 % from this one's."""
+    if not second:
+        return []
+    ratios = {target: second[target] / getattr(prediction, target) for target in ("volume", "surface_area")}
+    if all(abs(ratio - 1.0) <= 0.1 for ratio in ratios.values()):
+        return []
+    return [f"a second model ({Path(second['checkpoint']).name}) reads it as {ratios['volume']:.2f}× the volume and "
+            f"{ratios['surface_area']:.2f}× the area"]
 
 
 def _alarm_widening(factors: dict[str, float] | None) -> str:

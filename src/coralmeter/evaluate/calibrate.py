@@ -18,13 +18,13 @@ import numpy as np
 from coralmeter.errors import CoralmeterError
 from coralmeter.extract.base import PointCloud
 from coralmeter.inference import (LoadedModel, capture_geometry, export_weights, load_model, predict_cloud,
-                                  standardised_descriptors)
+                                  second_answer, second_opinion_path, standardised_descriptors)
 from coralmeter.inputs import TARGETS
 from coralmeter.io.dataset import Dataset
 from coralmeter.io.scene import load_scene
 from coralmeter.models.descriptors import DescriptorCache, model_descriptors
-from coralmeter.novelty import (K_NEIGHBOURS, CalibrationRow, EmbeddingReference, Novelty, coverage, fit_alarm_widening,
-                                fit_shape_alarm, fit_widening)
+from coralmeter.novelty import (K_NEIGHBOURS, CalibrationRow, EmbeddingReference, Novelty, coverage, disagreement,
+                                fit_alarm_widening, fit_shape_alarm, fit_widening)
 
 log = logging.getLogger(__name__)
 
@@ -99,11 +99,14 @@ def calibration_rows(model: LoadedModel, novelty: Novelty, dataset_root: str | P
                                             disable=not progress, unit="coral"):
         prediction = predict_cloud(model, cloud, calibrated=False, scene=scene, cache=cache)
         standard = standardised_descriptors(model, model_descriptors(model.settings, cloud, scene, cache))
+        mean = {t: float(getattr(prediction, t)) for t in TARGETS}
+        second = second_answer(model, cloud, scene=scene, cache=cache)
         rows.append(CalibrationRow(source=source, truth={t: float(getattr(record, t)) for t in TARGETS},
-                                   mean={t: float(getattr(prediction, t)) for t in TARGETS},
-                                   network_std=dict(prediction.network_std),
+                                   mean=mean, network_std=dict(prediction.network_std),
                                    features=novelty.features(standard, *capture_geometry(scene, cloud.centre),
-                                                             forced=forced, embedding=prediction.embedding),
+                                                             forced=forced, embedding=prediction.embedding,
+                                                             disagreement=None if second is None
+                                                             else disagreement(mean, second)),
                                    coral_id=record.id))
     if not rows:
         raise CoralmeterError(f"no {split} corals of {dataset_root} have {extractor} clouds: "
@@ -149,7 +152,8 @@ def fit_novelty(novelty: Novelty, rows: Sequence[CalibrationRow], before: dict[s
 
 def calibrate(checkpoint: str | Path | None, reference: str | Path, fit: Sequence[str | Path], out: str | Path,
               reference_split: str = "train", fit_split: str = "all", progress: bool = True,
-              keep_widening: bool = False, unlike: Sequence[str | Path] = ()) -> dict[str, Any]:
+              keep_widening: bool = False, unlike: Sequence[str | Path] = (),
+              second_opinion: str | Path | None = None) -> dict[str, Any]:
     """Fit the σ widening of a model and write the widened model to ``out``.
 
     Args:
@@ -167,6 +171,10 @@ def calibrate(checkpoint: str | Path | None, reference: str | Path, fit: Sequenc
         unlike: calibration datasets of sources unlike the training corals (``DIR@EXTRACTOR`` as in
             ``fit``). Their corals, and those of ``fit``, beyond the shape alarm fit how much σ widens
             when the alarm is raised; they fit nothing else.
+        second_opinion: a second model, trained on other inputs (e.g. the rendered-depth model beside a
+            photo model): how far its answer for each calibration coral lies from the model's is two more
+            features of the widening (``second_volume``, ``second_area``). ``predict`` then runs it too; it
+            must stay beside ``out`` or among the shipped weights, under its name.
 
     Returns:
         Per calibration source: corals, and per target the 90 % coverage before and after, MAPE
@@ -180,11 +188,24 @@ def calibrate(checkpoint: str | Path | None, reference: str | Path, fit: Sequenc
     model = load_model(checkpoint)
     if keep_widening and model.novelty is None:
         raise CoralmeterError(f"{model.source} has no σ widening to keep: calibrate it without --keep-widening")
+    if keep_widening and second_opinion is not None:
+        raise CoralmeterError("--second-opinion adds features to the σ widening, which --keep-widening keeps as it is: "
+                              "give one of them")
+    if second_opinion is not None:
+        model.second = load_model(second_opinion, second=False)
+        found = second_opinion_path(out, Path(second_opinion).name)
+        if found.read_bytes() != Path(second_opinion).read_bytes():
+            raise CoralmeterError(f"--second-opinion {second_opinion}: the calibrated model would read {found} "
+                                  f"instead, another file of the same name; copy {second_opinion} beside {out}")
     fresh = reference_set(model, reference, reference_split, progress=progress)
     novelty = fresh
     if keep_widening:
         novelty = model.novelty
         novelty.embedding = fresh.embedding
+    elif second_opinion is not None:
+        novelty.second_opinion = Path(second_opinion).name
+    else:
+        model.second = None
 
     def measured(entries: Sequence[str | Path]) -> list[CalibrationRow]:
         rows: list[CalibrationRow] = []
