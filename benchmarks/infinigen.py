@@ -5,7 +5,8 @@ infinigen-env``) with factory seeds from ``--seed`` up (below 10 000: the evalua
 never used for training), repairs each, and prints a Markdown table: seconds per coral
 (spawn + repair), faces before and after, how it was repaired or why it was refused, and the
 repaired volume and area against the independent estimates (lines cast through the mesh;
-the share of random points inside it). Repaired meshes are written to ``--out``.
+the share of random points inside it). Repaired meshes are written to ``--out``; a mesh already
+there (of a run that was stopped) is kept, not made again, while a refused coral is tried again.
 
     python benchmarks/infinigen.py --per-factory 1 --seed 100 --out /work/data/infinigen_eval --predict
 """
@@ -27,9 +28,12 @@ def _one(job: tuple[str, int, str, bool]) -> dict:
     form, seed, out, predict = job
     started = time.perf_counter()
     row = {"form": form, "seed": seed}
+    path = Path(out) / f"{form}_{seed}.ply"
     try:
+        if path.is_file():  # made by an earlier run that did not finish: kept
+            row.update(outcome="ok", method="kept from an earlier run", seconds=0.0)
+            return row
         coral = InfinigenGenerator().generate_factory_seed(form, seed)
-        path = Path(out) / f"{form}_{seed}.ply"
         partial = path.with_name(path.name + ".partial")  # a reader of --out never sees half a mesh
         coral.mesh.export(partial, file_type="ply")
         partial.replace(path)
@@ -75,7 +79,9 @@ def main() -> None:
           "| area (scanline) |")
     print("|---|---|---|---|---|---|---|")
     for r in rows:
-        if r["outcome"] == "ok":
+        if r["outcome"] == "ok" and "faces_in" not in r:
+            print(f"| {r['form']} | {r['seed']} | | | {r['method']} | | |")
+        elif r["outcome"] == "ok":
             union = "" if r.get("union_volume") is None else f", {r['union_volume']:.4f}"
             print(f"| {r['form']} | {r['seed']} | {r['seconds']:.0f} | {r['faces_in']:,} → {r['faces_out']:,} | "
                   f"{r['method']} | {r['volume_after']:.4f} ({r['scanline_volume']:.4f}, {r['inside_volume']:.4f}{union}) | "

@@ -28,9 +28,10 @@ IPY=${IPY:-.venv-infinigen/bin/python}
 factories=(elkhorn tube fan star table leather cauliflower honeycomb brain)
 $CM generate --out "$DATA/pu_fit" --count $((${#factories[@]} * PER_FACTORY)) --seed 41 --generator infinigen \
     --morphologies "${factories[@]}" --workers 2 --max-minutes "${FIT_MINUTES:-30}"
-[ -f "$DATA/infinigen_300/report.json" ] ||  # written once all its corals are done
-    $PY benchmarks/infinigen.py --per-factory "$PER_FACTORY" --seed 300 --factories "${factories[@]}" --workers 2 \
-        --out "$DATA/infinigen_300"
+# keeps the meshes an interrupted run made (refused corals are tried again); one worker at a time
+# may need 11 GB while it repairs a large coral, so run nothing big beside it
+$PY benchmarks/infinigen.py --per-factory "$PER_FACTORY" --seed 300 --factories "${factories[@]}" --workers 2 \
+    --out "$DATA/infinigen_300" || echo "infinigen.py stopped early: the meshes it made are kept" >&2
 shopt -s nullglob
 for mesh in "$DATA"/infinigen_300/*.ply; do  # one at a time: a refused mesh does not stop the rest
     grep -q "^import_$(basename "$mesh" .ply)_" "$DATA/pu_check/corals.csv" 2>/dev/null && continue
