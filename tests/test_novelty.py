@@ -333,7 +333,9 @@ def test_the_shipped_photo_model_carries_a_shape_alarm_of_its_own():
     photos = load_model(default_checkpoint("photos"))
     assert photos.source != load_model(None).source and photos.novelty.embedding is not None
     assert 0.0 < photos.novelty.shape_alarm < 1.0 and photos.novelty.trained_views == 30
-    assert photos.novelty.alarm_widening is None  # too few calibration colonies beyond its alarm to fit one
+    # widened where the alarm is raised, as far as Infinigen colonies given as photos beyond it needed (0.24.0)
+    assert photos.novelty.alarm_widening["volume"] > 1.0 and photos.novelty.alarm_widening["surface_area"] > 1.0
+    assert photos.novelty.second_opinion is None and photos.second is None
 
 
 def _alarmed_novelty() -> Novelty:
