@@ -6,7 +6,7 @@
 # Needs DATA/run_photos_more2 (the fine-tune of photos.pt: benchmarks/photo_finetune.sh),
 # DATA/photo_train_all2 and DATA/photo_cal_rec (benchmarks/photo_more.sh, photo_model.sh), the Infinigen
 # colonies given as photos of benchmarks/photo_unlike.sh (pu_fit_rec, pu_check_rec), DATA/photos_023.pt
-# (0.23.0's photos.pt) and, to check on, DATA/pe_rec, DATA/pe2_rec and DATA/ps_rec: the scenes
+# (0.23.0's photos.pt: git show 8f5d16c:src/coralmeter/weights/photos.pt > DATA/photos_023.pt) and, to check on, DATA/pe_rec, DATA/pe2_rec and DATA/ps_rec: the scenes
 # benchmarks/photos.py reconstructed for the 140, the 42 and the two real scans (photo_eval_bench,
 # photo_eval2_bench, photo_scans_bench) as datasets:
 #

@@ -14,7 +14,7 @@ from coralmeter.inference import Prediction
 from coralmeter.io.scene import load_scene
 from coralmeter.recipe import InputRecipe
 from coralmeter.render import RenderConfig, render_scene
-from coralmeter.trust import capture_warnings, cloud_warnings, descriptor_warnings, result_warnings
+from coralmeter.trust import capture_warnings, cloud_warnings, descriptor_warnings, novelty_warnings, result_warnings
 from shapes import lobed_blob
 
 RECIPE = InputRecipe(render={"views": 12, "width": 64})
@@ -120,3 +120,15 @@ def test_result_warnings_name_a_forced_extractor_and_an_uncalibrated_sigma(scene
     recipe = dataclasses.replace(RECIPE, render={})
     assert _codes(result_warnings(recipe, scene, cloud, prediction, calibrated=False)) == [
         "extractor_forced", "sigma_uncalibrated"]
+
+
+def test_unfamiliar_names_a_second_model_that_reads_the_colony_otherwise():
+    novelty = {"descriptor_distance": None, "embedding_distance": None, "unfamiliar_shape": False,
+               "beyond_calibration": [], "alarm_widening": None, "widening": {"volume": 2.0, "surface_area": 1.2},
+               "second_opinion": {"checkpoint": "/weights/default.pt", "volume": 2.0, "surface_area": 1.05}}
+    (entry,) = novelty_warnings(Prediction(1.0, 0.3, 1.0, 0.2, 10, novelty=novelty))
+    assert entry["code"] == "unfamiliar"
+    assert "a second model (default.pt) reads it as 2.00× the volume and 1.05× the area" in entry["message"]
+    agreeing = dict(novelty, second_opinion={"checkpoint": "/weights/default.pt", "volume": 1.05, "surface_area": 0.95})
+    (entry,) = novelty_warnings(Prediction(1.0, 0.3, 1.0, 0.2, 10, novelty=agreeing))
+    assert "second model" not in entry["message"]
