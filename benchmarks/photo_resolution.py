@@ -13,10 +13,15 @@ downscale (as recorded, else 2 for the ``fast`` preset, 1 for ``default`` or ren
 views, in the cloud's normalised units. A plate's thickness is 2V / A. Prints, per set, the
 true and the predicted thickness in pixels, and the volume errors over thickness bands.
 
+``--spans DATASET …`` prints how many pixels the colony spans in each dataset's scenes
+(``coralmeter.reconstruct.pipeline.colony_span``: median, 5th-95th percentile, range), which is
+where ``reconstruct``'s ``--colony-pixels`` and ``capture_differs`` take the training photos' span from.
+
 ``--compare NAME=PREDICTIONS …`` instead takes ``predictions.csv`` files (or their folders) of one
 model on the same colonies captured otherwise (e.g. photographed at other resolutions) and prints
 each one's mean signed error and MAPE over the colonies all of them answered, with the paired
-change from the first one's of each error and of each |error| (± 1 standard error).
+change from the first one's of each error and of each |error| (± 1 standard error), and the share
+of truths inside μ ± 1.645σ.
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from coralmeter.inputs import Z_90
 from coralmeter.io.dataset import Dataset
 
 DOWNSCALE = {"fast": 2, "default": 1}
@@ -57,9 +63,9 @@ def compare(specs: list[str]) -> None:
     ids = sorted(set.intersection(*(set(rows) for _, rows in named)))
     if not ids:
         raise SystemExit("the predictions share no colony")
-    print("| capture | n | volume: mean signed / MAPE % | paired shift of the error · of |error| | "
-          "area: mean signed / MAPE % | paired shift of the error · of |error| |")
-    print("|---|---|---|---|---|---|")
+    print("| capture | n | volume: mean signed / MAPE % | paired shift of the error · of the absolute error | "
+          "area: mean signed / MAPE % | paired shift of the error · of the absolute error | μ ± 1.645σ covers, vol / area |")
+    print("|---|---|---|---|---|---|---|")
     first = None
     for name, rows in named:
         errors = {target: 100 * np.array([float(rows[i][f"{target}_pred"]) / float(rows[i][target]) - 1 for i in ids])
@@ -73,16 +79,37 @@ def compare(specs: list[str]) -> None:
                 cells.append(" · ".join(f"{change.mean():+.1f} ± {change.std(ddof=1) / np.sqrt(len(change)):.1f}"
                                         for change in (error - first[target], np.abs(error) - np.abs(first[target]))))
         first = first or errors
-        print(f"| {name} | {len(ids)} | " + " | ".join(cells) + " |")
+        covered = [np.mean([abs(float(rows[i][f"{target}_pred"]) - float(rows[i][target]))
+                            <= Z_90 * float(rows[i][f"{target}_std"]) for i in ids]) for target in errors]
+        print(f"| {name} | {len(ids)} | " + " | ".join(cells) + f" | {covered[0]:.2f} / {covered[1]:.2f} |")
+
+
+def spans(roots: list[str]) -> None:
+    """How many pixels the colony spans in each dataset's scenes."""
+    from coralmeter.io.scene import load_scene
+    from coralmeter.reconstruct.pipeline import colony_span
+
+    print("| dataset | n | colony span, pixels: median | 5–95 % | range |")
+    print("|---|---|---|---|---|")
+    for root in roots:
+        dataset = Dataset(root).require()
+        found = np.array([colony_span([frame.load_mask() for frame in load_scene(dataset.scene_dir(record.id)).frames])
+                          for record in dataset.records("all")])
+        low, high = np.percentile(found, [5, 95])
+        print(f"| {root} | {len(found)} | {np.median(found):.0f} | {low:.0f}–{high:.0f} | {found.min():.0f}–{found.max():.0f} |")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("sets", nargs="+", help="NAME=DATASET:PREDICTIONS_DIR_OR_CSV (with --compare: NAME=PREDICTIONS)")
+    parser.add_argument("sets", nargs="+", help="NAME=DATASET:PREDICTIONS_DIR_OR_CSV (--compare: NAME=PREDICTIONS; --spans: DATASET)")
     parser.add_argument("--bands", type=float, nargs="+", default=[2.0, 4.0, 8.0],
                         help="band edges of the predicted thickness, pixels")
     parser.add_argument("--compare", action="store_true", help="compare one model's predictions of the same colonies")
+    parser.add_argument("--spans", action="store_true", help="how many pixels the colony spans in datasets' scenes")
     args = parser.parse_args()
+    if args.spans:
+        spans(args.sets)
+        return
     if args.compare:
         compare(args.sets)
         return

@@ -13,6 +13,8 @@ from coralmeter.extract.base import PointCloud
 from coralmeter.inference import Prediction
 from coralmeter.io.scene import load_scene
 from coralmeter.recipe import InputRecipe
+from coralmeter import trust
+from coralmeter.reconstruct.pipeline import RECONSTRUCT_KEY, colony_span
 from coralmeter.render import RenderConfig, render_scene
 from coralmeter.trust import capture_warnings, cloud_warnings, descriptor_warnings, novelty_warnings, result_warnings
 from shapes import lobed_blob
@@ -96,6 +98,30 @@ def test_photos_that_did_not_register_are_named(scene_dir):
     assert "2 of the 14 photos" in warnings[0]["message"] and "003.jpg, 009.jpg" in warnings[0]["message"]
     report.update(photos=12, cameras={"missing_photos": []})
     assert capture_warnings(photos, InputRecipe(capture="photos"), needs_masks=False) == []
+
+
+def test_a_photo_scene_whose_colony_spans_other_pixels_than_the_training_photos_is_capture_differs(scene_dir,
+                                                                                                    monkeypatch):
+    """The photo model reads a colony seen larger or smaller, in pixels, than in its training photos otherwise."""
+    scene = load_scene(scene_dir)
+    span = colony_span([frame.load_mask() for frame in scene.frames])
+    photos = dataclasses.replace(scene, meta={RECONSTRUCT_KEY: {}})
+
+    def differs(trained):
+        monkeypatch.setattr(trust, "TRAINED_SPAN", trained)
+        return [w["message"] for w in capture_warnings(photos, InputRecipe(capture="photos"), True)
+                if w["code"] == "capture_differs"]
+
+    assert differs((span * 0.9, span * 1.1)) == [] and differs((span, span / 1.05)) == []  # within the margin
+    larger = differs((span / 3, span / 2))
+    assert len(larger) == 1 and f"spans {span:.0f} pixels" in larger[0] and "seen larger as smaller" in larger[0]
+    assert "--colony-pixels 282" in larger[0]
+    smaller = differs((span * 2, span * 3))
+    assert f"only {span:.0f} pixels" in smaller[0] and "photograph the colony larger" in smaller[0]
+    # a scene made elsewhere, or read by a rendered-depth model, is not compared
+    assert not [w for w in capture_warnings(dataclasses.replace(scene, meta={}), InputRecipe(capture="photos"), True)
+                if w["code"] == "capture_differs"]
+    assert not [w for w in capture_warnings(photos, RECIPE, True) if w["code"] == "capture_differs"]
 
 
 def _cloud(outliers, before=1000):

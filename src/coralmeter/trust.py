@@ -11,7 +11,7 @@ Each warning is ``{"code": ..., "message": ...}`` with a stable short code:
 | ``mask_mismatch`` | some masks' areas lie more than 10 times from the median mask's: masks made from photos that took the background, or missed most of the colony |
 | ``extractor_forced`` | the cloud comes from another extractor than the model was trained on |
 | ``recipe_mismatch`` | the cloud was extracted with other options than the training clouds |
-| ``capture_differs`` | the scene was captured otherwise than the training scenes (render settings) |
+| ``capture_differs`` | the scene was captured otherwise than the training scenes (render settings; for photos, a colony spanning other pixels than in the training photos) |
 | ``points_filtered`` | most points were dropped as outliers before the colony's size was measured |
 | ``out_of_range`` | descriptors of the capture lie beyond the training set's range (clamped at ±5σ) |
 | ``unfamiliar`` | the input is far from the training corals (descriptors, views, a second model's disagreement), so σ was widened more than ×1.5 (apart from the shape alarm's widening) |
@@ -29,11 +29,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from coralmeter.errors import CoralmeterError
 from coralmeter.extract.base import PointCloud
 from coralmeter.inference import Prediction
 from coralmeter.novelty import WIDENED_WARNING
 from coralmeter.io.scene import Scene
+from coralmeter.reconstruct.pipeline import COLONY_PIXELS, RECONSTRUCT_KEY, colony_span
 from coralmeter.recipe import InputRecipe, capture_kind
 
 MIN_VIEWS = 3
@@ -46,6 +49,11 @@ OUTLIER_SHARE = 0.5
 """Share of a cloud's points dropped from its bounding box above which ``points_filtered`` is raised."""
 FULL_MASK_SHARE = 0.99
 """A mask covering more than this share of its image is ``mask_full``."""
+TRAINED_SPAN = (244.0, 321.0)
+"""Pixels the colony spans in the shipped photo model's training photos, 5th to 95th percentile (:func:`colony_span`;
+:data:`COLONY_PIXELS` is their median)."""
+SPAN_MARGIN = 1.1
+"""A photographed scene's span may lie this factor beyond :data:`TRAINED_SPAN` before ``capture_differs`` is raised."""
 MISMATCH_AREA_RATIO = 10.0
 """A mask whose area is more than this factor from the median mask's is ``mask_mismatch`` (a fan seen edge-on
 shows a fifth or so of its face-on area; a tabular colony's masks that missed it, a thirtieth of the three that did not)."""
@@ -85,9 +93,10 @@ def capture_warnings(scene: Scene, recipe: InputRecipe, needs_masks: bool) -> li
         found.append(warning("few_views", f"{views} views: fewer than {PHOTO_FEW_VIEWS} leave much of the colony unseen"))
     found += _unregistered(scene)
     if needs_masks and all(frame.mask_path is not None for frame in scene.frames):
-        empty, full, areas = [], [], {}
+        empty, full, areas, spans = [], [], {}, []
         for index, frame in enumerate(scene.frames):
             mask = frame.load_mask()
+            spans.append(colony_span([mask]))
             if not mask.any():
                 empty.append(index)
             elif mask.mean() > FULL_MASK_SHARE:
@@ -111,13 +120,31 @@ def capture_warnings(scene: Scene, recipe: InputRecipe, needs_masks: bool) -> li
                                                   f"{MISMATCH_AREA_RATIO:g} times larger or smaller than the median "
                                                   f"view's (views {_list(odd)}): some masks are wrong (they took the "
                                                   "background, or missed the colony); check masks/, or give --masks"))
+        if recipe.capture == "photos":
+            found += _photo_span(scene, float(np.median([span for span in spans if span] or [0.0])))
     return found
+
+
+def _photo_span(scene: Scene, span: float) -> list[WarningEntry]:
+    """``capture_differs`` when a scene of the photo path shows the colony at another size, in pixels, than the
+    photo model's training photos did: every step works in pixels, so the model reads it otherwise."""
+    if RECONSTRUCT_KEY not in scene.meta or not span:
+        return []
+    low, high = TRAINED_SPAN
+    if low / SPAN_MARGIN <= span <= high * SPAN_MARGIN:
+        return []
+    if span > high:
+        return [warning("capture_differs", f"the colony spans {span:.0f} pixels in the scene's photos, against "
+                                           f"{low:.0f}-{high:.0f} in the photo model's training photos: every step "
+                                           "works in pixels, and the model reads a colony seen larger as smaller; "
+                                           f"reconstruct the photos again with --colony-pixels {COLONY_PIXELS:g} (the default)")]
+    return [warning("capture_differs", f"the colony spans only {span:.0f} pixels in the scene's photos, against "
+                                       f"{low:.0f}-{high:.0f} in the photo model's training photos: expect larger "
+                                       "errors; photograph the colony larger in the frame, or give larger photos")]
 
 
 def _unregistered(scene: Scene) -> list[WarningEntry]:
     """``views_unregistered`` for a scene reconstructed from photos of which some did not register."""
-    from coralmeter.reconstruct.pipeline import RECONSTRUCT_KEY
-
     report = scene.meta.get(RECONSTRUCT_KEY)
     if not isinstance(report, dict) or not isinstance(report.get("photos"), int):
         return []

@@ -15,7 +15,8 @@ from coralmeter.io.scene import load_scene
 from coralmeter.recipe import capture_kind
 from coralmeter.reconstruct.photos import export_photos
 from coralmeter.reconstruct.pipeline import (
-    RECONSTRUCT_KEY, ReconstructOptions, default_scene_dir, is_photo_folder, reconstruct, register_photos,
+    COLONY_PIXELS, RECONSTRUCT_KEY, ReconstructOptions, colony_span, default_scene_dir, is_photo_folder, reconstruct,
+    register_photos,
 )
 from coralmeter.reconstruct.sfm import SfmOptions, pose_errors
 from coralmeter.render import RenderConfig, render_scene
@@ -71,6 +72,9 @@ def test_photos_become_a_scene_with_true_poses_masks_depth_and_scale(rendered, s
         depth_errors.append(np.abs(depth[both] / true_depth[both] - 1.0))
         confidence = frame.load_depth_confidence()
         assert (confidence[depth == 0] == 0).all() and confidence.max() <= 1 and (depth[~mask] == 0).all()
+    # the colony spans fewer pixels than in the photo model's training photos, and the photos are no larger
+    assert report["photo_scale"] == {"colony_pixels": colony_span([frame.load_mask() for frame in scene.frames])}
+    assert report["photo_scale"]["colony_pixels"] < 0.8 * COLONY_PIXELS
     assert np.mean(ious) > 0.85  # shadowed undersides near the ground are the weak part on natural backgrounds
     assert np.median(np.concatenate(depth_errors)) < 0.02
     # 1 scene unit = unit_cm: the marker's side (MARKER true units) is 3 cm.
@@ -81,6 +85,22 @@ def test_photos_become_a_scene_with_true_poses_masks_depth_and_scale(rendered, s
     blob = (np.asarray(lobed_blob(4, lobes=7, subdivisions=5).vertices) - translation) @ rotation / scale
     cloud = extract_scene(out, "depth")
     assert cloud.scale * scene.unit_cm == pytest.approx(np.ptp(blob, axis=0).max() * scene.unit_cm, rel=0.03)
+
+
+def test_photos_are_read_again_at_the_size_at_which_the_colony_spans_the_pixels_asked_for(rendered, sfm_scene,
+                                                                                           tmp_path):
+    _, report = sfm_scene
+    full = report["photo_scale"]["colony_pixels"]  # at the photos' own 320×240
+    out = tmp_path / "scene"
+    again = reconstruct(rendered / "photos", out, ReconstructOptions(stereo="fast", max_image_size=160,
+                                                                     colony_pixels=full))
+    first = again["photo_scale"]["first_pass"]
+    assert first["max_image_size"] == 160 and first["colony_pixels"] == pytest.approx(full / 2, rel=0.1)
+    scene = load_scene(out)
+    assert (scene.frames[0].camera.width, scene.frames[0].camera.height) == (320, 240)  # not above their own size
+    assert again["photo_scale"]["colony_pixels"] == pytest.approx(full, rel=0.05)
+    assert again["options"]["max_image_size"] == 320 and again["seconds"]["total"] > first["seconds"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["scene"]  # the first pass left nothing behind
 
 
 def test_sift_on_photos_doubled_finds_several_times_the_points_and_poses_no_better(rendered):
@@ -154,6 +174,8 @@ def test_refusals_are_one_line_and_leave_nothing_behind(rendered, tmp_path):
         reconstruct(photos, photos / "scene")
     with pytest.raises(CoralmeterError, match="--focal-px must be a positive"):
         reconstruct(photos, tmp_path / "a", ReconstructOptions(focal_px=-3))
+    with pytest.raises(CoralmeterError, match="--colony-pixels must be 0"):
+        reconstruct(photos, tmp_path / "a", ReconstructOptions(colony_pixels=5))
     with pytest.raises(CoralmeterError, match="--stereo 'slow' is unknown"):
         reconstruct(photos, tmp_path / "a", ReconstructOptions(stereo="slow"))
     with pytest.raises(CoralmeterError, match="is not a folder"):
@@ -272,7 +294,7 @@ def test_colmap_model_cameras_are_scaled_to_the_photos_as_used(tmp_path, monkeyp
     cameras, names = _given_camera_setup(tmp_path, monkeypatch)
     _write_colmap_model(tmp_path / "model", cameras, names, model_size)
     options = ReconstructOptions(colmap_model=tmp_path / "model", masks=tmp_path / "masks",
-                                 max_image_size=max_image_size)
+                                 max_image_size=max_image_size, colony_pixels=0)
     used = (80, 60) if max_image_size == 80 else PHOTO_SIZE
     truth = [_at_size(camera, *used) for camera in cameras]
     registration = register_photos(tmp_path / "photos", options)
@@ -308,7 +330,7 @@ def test_transforms_json_cameras_are_scaled_to_the_photos_and_another_aspect_ref
     frames = [{"file_path": f"images/{name}"} for name in names]
     write_transforms(tmp_path / "given", frames, [_at_size(camera, 320, 240) for camera in cameras])
     options = ReconstructOptions(cameras=tmp_path / "given" / "transforms.json", masks=tmp_path / "masks",
-                                 max_image_size=80)
+                                 max_image_size=80, colony_pixels=0)
     reconstruct(tmp_path / "photos", tmp_path / "scene", options)
     for frame, camera in zip(load_scene(tmp_path / "scene").frames, cameras):
         _assert_intrinsics(frame.camera, _at_size(camera, 80, 60))

@@ -455,7 +455,7 @@ def test_reconstruct_records_the_points_scale_and_refuses_a_bad_mark_before_ster
     write_transforms(given, [{"file_path": f"images/{index:03d}.png"} for index in range(4)], cameras)
     names = [f"{index:03d}.png" for index in range(4)]
     marks = {"distance": "10cm", "a": _marks(cameras, POINT_A, names), "b": _marks(cameras, POINT_B, names)}
-    options = ReconstructOptions(cameras=given / "transforms.json", masks=masks, max_image_size=80,
+    options = ReconstructOptions(cameras=given / "transforms.json", masks=masks, max_image_size=80, colony_pixels=0,
                                  scale_points=_write(tmp_path / "p.json", marks))
     report = pipeline.reconstruct(photos, tmp_path / "scene", options)
     scene = load_scene(tmp_path / "scene")

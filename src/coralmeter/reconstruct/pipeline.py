@@ -34,6 +34,12 @@ RECONSTRUCT_KEY = "coralmeter_reconstruct"
 """Top-level transforms.json key recording how a scene was reconstructed from photos."""
 
 STEREO_PRESETS: tuple[str, ...] = ("default", "fast")
+COLONY_PIXELS = 282.0
+"""How many pixels the colony spans in the shipped photo model's training photos (:func:`colony_span`; the median
+over its 448 colonies, 512×384 photos; 244-321 from the 5th to the 95th percentile)."""
+RESCALE_BAND = (0.8, 1.25)
+"""A first pass whose colony spans within these factors of ``colony_pixels`` is kept; beyond, the photos are read
+again at the size that brings it to ``colony_pixels``."""
 
 GROUND_SHARE_FOR_MASKS = 0.2
 """On a natural background, at least this share of SfM's points must lie on a ground plane..."""
@@ -74,8 +80,13 @@ class ReconstructOptions:
     stereo: str = "fast"
     """Multi-view stereo preset: fast (half resolution; what the shipped photo model was trained on) or default
     (full resolution: depth maps about 1.6x as accurate, 4x slower)."""
-    max_image_size: int = 1024
-    """Photos larger than this (long side, pixels) are scaled down first."""
+    max_image_size: int = 512
+    """Photos larger than this (long side, pixels) are scaled down first (the photo model's training photos were 512×384)."""
+    colony_pixels: float = COLONY_PIXELS
+    """Photos are scaled so that the colony spans about this many pixels, as in the photo model's training photos
+    (244-321): every step works in pixels, and the model reads a colony photographed finer as smaller. Measured on the
+    first pass's masks; beyond 226-353 the photos are read again at the size that gives this (never above their own
+    size). 0 = --max-image-size alone."""
     sfm: SfmOptions = field(default_factory=SfmOptions)
     """Structure-from-motion settings."""
 
@@ -89,6 +100,9 @@ class ReconstructOptions:
             raise CoralmeterError(f"--focal-px must be a positive number of pixels, got {self.focal_px}")
         if self.stereo not in STEREO_PRESETS:
             raise CoralmeterError(f"--stereo {self.stereo!r} is unknown: choose one of {', '.join(STEREO_PRESETS)}")
+        if not (np.isfinite(self.colony_pixels) and (self.colony_pixels == 0 or self.colony_pixels >= 32)):
+            raise CoralmeterError(f"--colony-pixels must be 0 (--max-image-size alone) or at least 32 pixels, got "
+                                  f"{self.colony_pixels}")
         if self.max_image_size < 64:
             raise CoralmeterError(f"--max-image-size must be at least 64 pixels, got {self.max_image_size}")
         if self.colmap_model is not None and self.cameras is not None:
@@ -224,9 +238,13 @@ def reconstruct(photos: str | Path, out: str | Path, options: ReconstructOptions
         CoralmeterError: for a bad folder or options, photos that do not register, or masks
             that find no colony.
     """
-    options = (options or ReconstructOptions()).validate()
-    photos_dir = Path(photos)
-    out = Path(out)
+    return _reconstruct(Path(photos), Path(out), (options or ReconstructOptions()).validate(), progress, scratch)
+
+
+def _reconstruct(photos_dir: Path, out: Path, options: ReconstructOptions, progress: bool, scratch: str | Path | None,
+                 first_pass: dict[str, Any] | None = None) -> dict[str, Any]:
+    """:func:`reconstruct` once at ``options.max_image_size``, and again at another size when the colony spans too
+    few or too many pixels there (``first_pass`` records the first one's size, span and seconds)."""
     if out.resolve() == photos_dir.resolve() or photos_dir.resolve() in out.resolve().parents:
         raise CoralmeterError(f"the scene folder {out} lies inside the photo folder {photos_dir}: write it elsewhere")
     started = time.perf_counter()
@@ -264,6 +282,18 @@ def reconstruct(photos: str | Path, out: str | Path, options: ReconstructOptions
         masks = [_undistort(masks[i], result.cameras[i], result.distortion[i], nearest=True) for i in keep]
     seconds["masks"] += time.perf_counter() - mark
     _check_masks(masks, [names[i] for i in keep])
+    span = colony_span(masks)
+    size = _rescaled_size(options, span, max(max(image.shape[:2]) for image in images),
+                          max(max(photo) for photo in registration.photo_sizes))
+    if size is not None:
+        steps.close()
+        logger.info("the colony spans %.0f pixels in photos of %d: reading them again at %d so that it spans about %.0f "
+                    "(--colony-pixels)", span, options.max_image_size, size, options.colony_pixels)
+        first = {"max_image_size": options.max_image_size, "colony_pixels": span,
+                 "seconds": time.perf_counter() - started}
+        return _reconstruct(photos_dir, out, replace(options, max_image_size=size, colony_pixels=0), progress, scratch,
+                            first_pass=first)
+    report["photo_scale"] = {"colony_pixels": span, **({"first_pass": first_pass} if first_pass else {})}
     report["steps"].append("masks")
     steps.update()
     steps.set_description("reconstruct: stereo")
@@ -308,11 +338,33 @@ def reconstruct(photos: str | Path, out: str | Path, options: ReconstructOptions
                            "depth_file_path": f"depth/{name}.npy",
                            "depth_confidence_path": f"depth/{name}_confidence.npy",
                            "original_file": names[keep[index]]})
-        seconds["total"] = time.perf_counter() - started
+        seconds["total"] = time.perf_counter() - started + (first_pass["seconds"] if first_pass else 0.0)
         report["seconds"] = seconds
         write_transforms(folder, frames, cameras, unit_cm=unit_cm, extra={RECONSTRUCT_KEY: _jsonable(report)})
     logger.info("reconstructed %d of %d photos into %s in %.1f s", len(keep), len(names), out, seconds["total"])
     return report
+
+
+def colony_span(masks: list[np.ndarray]) -> float:
+    """How many pixels the colony spans in its photos: the median over the views of the longer side of its mask's
+    bounding box (0 when no mask shows it)."""
+    spans = []
+    for mask in masks:
+        rows, columns = np.nonzero(np.any(mask, axis=1))[0], np.nonzero(np.any(mask, axis=0))[0]
+        if len(rows):
+            spans.append(max(rows[-1] - rows[0], columns[-1] - columns[0]) + 1)
+    return float(np.median(spans)) if spans else 0.0
+
+
+def _rescaled_size(options: ReconstructOptions, span: float, size: int, largest: int) -> int | None:
+    """The long side to read the photos at again so that the colony spans ``options.colony_pixels``, or None to
+    keep ``size`` (the span is close enough, or the photos are too small to give it)."""
+    if not options.colony_pixels or not span:
+        return None
+    if RESCALE_BAND[0] <= span / options.colony_pixels <= RESCALE_BAND[1]:
+        return None
+    wanted = min(largest, max(64, round(size * options.colony_pixels / span)))
+    return wanted if abs(wanted - size) > 0.05 * size else None
 
 
 def _jsonable(value: Any) -> Any:
