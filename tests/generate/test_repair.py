@@ -10,7 +10,7 @@ from coralmeter.errors import CoralmeterError
 from coralmeter.generate.geometry import normalise, union_volume, winding_occupancy
 from coralmeter.generate.importer import prepare_mesh
 import coralmeter.generate.repair as repair_module
-from coralmeter.generate.repair import nearest_vertex_colours, repair, vertex_colours_of
+from coralmeter.generate.repair import _to_manifold, nearest_vertex_colours, repair, vertex_colours_of
 from coralmeter.io.dataset import Dataset
 from coralmeter.render.base import RenderConfig
 from coralmeter.render.rasterise import vertex_colors
@@ -279,3 +279,12 @@ def test_a_thin_wall_keeps_more_faces_rather_than_lose_volume_to_the_reduction()
     assert kept.volume == pytest.approx(tube.volume, rel=repair_module.MAX_REDUCTION_CHANGE)
     mesh, report = repair(tube, max_faces=3_000)
     assert report.method == "kept" and mesh.is_volume and 3_000 < report.faces_out <= 4 * 3_000
+
+
+def test_a_triangle_and_its_reverse_are_refused_not_raised():
+    """Every edge has two faces, yet it encloses nothing: manifold3d raises on it (newer versions), the repair refuses it."""
+    vertices = np.array([[0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
+    faces = np.array([[0, 1, 2], [0, 2, 1]])
+    assert _to_manifold(vertices, faces) is None
+    with pytest.raises(CoralmeterError):
+        repair(trimesh.Trimesh(vertices, faces, process=False))

@@ -53,6 +53,10 @@ from coralmeter.generate.geometry import normalise, scanline_estimates, union_vo
 
 log = logging.getLogger(__name__)
 
+MANIFOLD_ERRORS: tuple[type[BaseException], ...] = tuple(
+    error for error in (getattr(manifold3d, "ManifoldError", None),) if error is not None) or (RuntimeError,)
+"""What manifold3d raises for a mesh it cannot take (newer versions raise; older ones set a status)."""
+
 WRAP_RESOLUTIONS = (128, 384)
 """Smallest and largest wrap grid (cells along the longest side)."""
 MIN_INTERIOR_SHARE = 0.5
@@ -183,8 +187,11 @@ def _to_manifold(vertices: np.ndarray, faces: np.ndarray) -> manifold3d.Manifold
     _, counts = np.unique(edges[:, 0] * len(vertices) + edges[:, 1], return_counts=True)
     if len(counts) == 0 or (counts != 2).any():
         return None
-    solid = manifold3d.Manifold(manifold3d.Mesh64(vert_properties=np.asarray(vertices, np.float64),
-                                                  tri_verts=np.asarray(faces, np.uint32)))
+    try:
+        solid = manifold3d.Manifold(manifold3d.Mesh64(vert_properties=np.asarray(vertices, np.float64),
+                                                      tri_verts=np.asarray(faces, np.uint32)))
+    except MANIFOLD_ERRORS:  # newer manifold3d raises where older ones set a status
+        return None
     return solid if solid.status() == manifold3d.Error.NoError and solid.num_tri() > 0 else None
 
 
