@@ -17,7 +17,7 @@ from coralmeter.errors import CoralmeterError, RefusedCoral
 from coralmeter.generate import GENERATORS, GenerateConfig, generate_dataset, infinigen
 from coralmeter.generate import infinigen_worker as worker
 from coralmeter.generate.base import Coral
-from coralmeter.generate.repair import vertex_colours_of
+from coralmeter.generate.repair import CROSSING_FACE_FACTOR, vertex_colours_of
 from coralmeter.io.dataset import Dataset
 from shapes import box_with_loose_sheets
 
@@ -101,7 +101,8 @@ def test_an_infinigen_coral_is_a_closed_volume_that_agrees_with_its_estimates():
     report = coral.params["repair"]
     assert coral.mesh.is_volume and coral.mesh.extents.max() == pytest.approx(1.0)
     assert coral.params["factory"] == "ElkhornCoralFactory" and report["method"].startswith("union")
-    assert report["faces_out"] <= 150_000 < report["faces_in"]
+    # reduced towards the 150 000-face budget; a pass that would thin its walls is not taken (up to 4x the budget)
+    assert report["faces_out"] <= CROSSING_FACE_FACTOR * 150_000 and report["faces_out"] < report["faces_in"]
     assert report["volume_after"] == pytest.approx(report["scanline_volume"], rel=0.03)
     # The points-inside estimate is random: within three of its standard errors (about 2 % on this thin coral).
     assert abs(report["volume_after"] - report["inside_volume"]) <= 3 * report["inside_error"] + 0.01 * report["volume_after"]

@@ -96,6 +96,7 @@ def test_photos_are_read_again_at_the_size_at_which_the_colony_spans_the_pixels_
                                                                      colony_pixels=full))
     first = again["photo_scale"]["first_pass"]
     assert first["max_image_size"] == 160 and first["colony_pixels"] == pytest.approx(full / 2, rel=0.1)
+    assert first["asked"] == full
     scene = load_scene(out)
     assert (scene.frames[0].camera.width, scene.frames[0].camera.height) == (320, 240)  # not above their own size
     assert again["photo_scale"]["colony_pixels"] == pytest.approx(full, rel=0.05)

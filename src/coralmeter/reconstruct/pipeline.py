@@ -289,7 +289,7 @@ def _reconstruct(photos_dir: Path, out: Path, options: ReconstructOptions, progr
         steps.close()
         logger.info("the colony spans %.0f pixels in the photos read at up to %d: reading them again at %d so that it spans "
                     "about %.0f (--colony-pixels)", span, options.max_image_size, size, options.colony_pixels)
-        first = {"max_image_size": options.max_image_size, "colony_pixels": span,
+        first = {"max_image_size": options.max_image_size, "colony_pixels": span, "asked": options.colony_pixels,
                  "seconds": time.perf_counter() - started}
         return _reconstruct(photos_dir, out, replace(options, max_image_size=size, colony_pixels=0), progress, scratch,
                             first_pass=first)
