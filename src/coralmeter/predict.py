@@ -35,7 +35,9 @@ class ScenePrediction:
     steps: list[str] = field(default_factory=lambda: ["extract", "predict"])
     """What ran: "reconstruct" (photos → scene) first when predict was given photos."""
     photos: dict | None = None
-    """For photos: ``{"found", "used", "scene"}`` (photos in the folder, photos registered, the scene written)."""
+    """For photos: ``{"found", "used", "scene", "colony_pixels"}`` (photos in the folder, photos registered, the scene
+    written, the pixels the colony spans in them as read) and ``"first_pass"`` when they were read again at another
+    size (``{"max_image_size", "colony_pixels", "asked", "seconds"}``)."""
     novelty: dict | None = None
     """With a model calibrated for unlike inputs: ``{"descriptor_distance", "views", "widening"}``
     (how far the input lies from the training corals, and the factor σ was widened by)."""
@@ -143,7 +145,10 @@ def predict_photos(photos: str | Path, scene_out: str | Path | None = None, opti
     reconstructed = time.perf_counter() - started
     result, timings = predict_scene(scene_out, **predict_options)
     result.steps = ["reconstruct", *result.steps]
-    result.photos = {"found": report["photos"], "used": report["used"], "scene": str(scene_out)}
+    scale = report.get("photo_scale", {})
+    result.photos = {"found": report["photos"], "used": report["used"], "scene": str(scene_out),
+                     "colony_pixels": scale.get("colony_pixels"),
+                     **({"first_pass": scale["first_pass"]} if "first_pass" in scale else {})}
     return result, {**timings, "reconstruct_s": reconstructed, "reconstruct": report}
 
 
@@ -156,7 +161,10 @@ def format_table(prediction: ScenePrediction) -> str:
         f"({prediction.n_points} points from the {prediction.extractor} extractor; ± is one σ; model {prediction.checkpoint})",
     ]
     if prediction.photos:
-        lines.append(f"(reconstructed from {prediction.photos['used']} of {prediction.photos['found']} photos into "
-                     f"{prediction.photos['scene']})")
+        photos, first = prediction.photos, prediction.photos.get("first_pass")
+        spans = "" if photos.get("colony_pixels") is None else f"; the colony spans {photos['colony_pixels']:.0f} pixels in them"
+        again = "" if not first else (f", read again after a first pass at up to {first['max_image_size']} pixels, "
+                                      f"where it spanned {first['colony_pixels']:.0f}")
+        lines.append(f"(reconstructed from {photos['used']} of {photos['found']} photos into {photos['scene']}{spans}{again})")
     lines += [f"warning ({w['code']}): {w['message']}" for w in prediction.warnings]
     return "\n".join(lines)

@@ -12,6 +12,7 @@ from coralmeter.errors import CoralmeterError
 from coralmeter.extract import extract_scene
 from coralmeter.extract.vggt import similarity_fit
 from coralmeter.io.scene import load_scene
+from coralmeter.predict import ScenePrediction, format_table
 from coralmeter.recipe import capture_kind
 from coralmeter.reconstruct.photos import export_photos
 from coralmeter.reconstruct.pipeline import (
@@ -102,6 +103,12 @@ def test_photos_are_read_again_at_the_size_at_which_the_colony_spans_the_pixels_
     assert again["photo_scale"]["colony_pixels"] == pytest.approx(full, rel=0.05)
     assert again["options"]["max_image_size"] == 320 and again["seconds"]["total"] > first["seconds"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["scene"]  # the first pass left nothing behind
+    table = format_table(ScenePrediction(volume=1.0, volume_std=0.1, surface_area=2.0, surface_area_std=0.2,
+                                         units="normalized", extractor="depth", n_points=10, checkpoint="m.pt",
+                                         photos={"found": 20, "used": 20, "scene": str(out),
+                                                 "colony_pixels": again["photo_scale"]["colony_pixels"],
+                                                 "first_pass": first}))
+    assert f"read again after a first pass at up to 160 pixels, where it spanned {first['colony_pixels']:.0f}" in table
 
 
 def test_sift_on_photos_doubled_finds_several_times_the_points_and_poses_no_better(rendered):
@@ -165,7 +172,8 @@ def test_predict_json_says_what_ran(rendered, tmp_path, capsys):
     result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert result["steps"] == ["reconstruct", "extract", "predict"]
     assert result["photos"]["found"] == 20 and result["photos"]["used"] == 20
-    assert result["photos"]["scene"] == str(tmp_path / "s")
+    assert result["photos"]["scene"] == str(tmp_path / "s") and result["photos"]["colony_pixels"] > 0
+    assert "first_pass" not in result["photos"]  # the photos are no larger than they are read at
     assert result["volume"] > 0 and result["surface_area"] > 0
 
 
