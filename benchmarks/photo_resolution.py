@@ -9,7 +9,7 @@ Each set is NAME=DATASET:PREDICTIONS, a dataset whose scenes hold the cameras it
 made from and a ``predictions.csv`` of ``coralmeter evaluate`` (or ``generalisation.py``) on it.
 A cloud's *pixel* is how far apart, on the colony, two neighbouring pixels of its depth maps
 lie: the camera's distance to the cloud's centre over the focal length, times the stereo's
-downscale (as recorded, else 2 for the ``fast`` preset, 1 for ``default`` or rendered depth), median over the
+downscale (its preset's: 2 for ``fast``, 1 for ``default`` or for rendered depth), median over the
 views, in the cloud's normalised units. A plate's thickness is 2V / A. Prints, per set, the
 true and the predicted thickness in pixels, and the volume errors over thickness bands.
 
@@ -35,15 +35,13 @@ import numpy as np
 
 from coralmeter.inputs import Z_90
 from coralmeter.io.dataset import Dataset
-
-DOWNSCALE = {"fast": 2, "default": 1}
-
+from coralmeter.reconstruct.mvs import MVS_PRESETS
 
 def cloud_pixel(scene: Path, points: Path) -> float:
     """Spacing of the cloud's depth pixels on the colony, in the cloud's normalised units."""
     transforms = json.loads((scene / "transforms.json").read_text())
-    stereo = transforms.get("coralmeter_reconstruct", {}).get("stereo", {})
-    downscale = stereo.get("downscale", DOWNSCALE.get(stereo.get("preset"), 1))
+    preset = MVS_PRESETS.get(transforms.get("coralmeter_reconstruct", {}).get("stereo", {}).get("preset"))
+    downscale = preset.downscale if preset else 1  # rendered depth: the depth maps' own pixels
     cloud = np.load(points)
     centre, scale = cloud["centre"], float(cloud["scale"])
     spacing = [np.linalg.norm(np.asarray(frame["transform_matrix"])[:3, 3] - centre) / frame.get("fl_x", transforms.get("fl_x"))

@@ -29,14 +29,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 from coralmeter.errors import CoralmeterError
 from coralmeter.extract.base import PointCloud
 from coralmeter.inference import Prediction
 from coralmeter.novelty import WIDENED_WARNING
 from coralmeter.io.scene import Scene
-from coralmeter.reconstruct.pipeline import COLONY_PIXELS, RECONSTRUCT_KEY, colony_span
+from coralmeter.reconstruct.pipeline import COLONY_PIXELS, RECONSTRUCT_KEY, TRAINED_SPAN, colony_span
 from coralmeter.recipe import InputRecipe, capture_kind
 
 MIN_VIEWS = 3
@@ -49,9 +47,6 @@ OUTLIER_SHARE = 0.5
 """Share of a cloud's points dropped from its bounding box above which ``points_filtered`` is raised."""
 FULL_MASK_SHARE = 0.99
 """A mask covering more than this share of its image is ``mask_full``."""
-TRAINED_SPAN = (244.0, 321.0)
-"""Pixels the colony spans in the shipped photo model's training photos, 5th to 95th percentile (:func:`colony_span`;
-:data:`COLONY_PIXELS` is their median)."""
 SPAN_MARGIN = 1.1
 """A photographed scene's span may lie this factor beyond :data:`TRAINED_SPAN` before ``capture_differs`` is raised."""
 MISMATCH_AREA_RATIO = 10.0
@@ -93,10 +88,10 @@ def capture_warnings(scene: Scene, recipe: InputRecipe, needs_masks: bool) -> li
         found.append(warning("few_views", f"{views} views: fewer than {PHOTO_FEW_VIEWS} leave much of the colony unseen"))
     found += _unregistered(scene)
     if needs_masks and all(frame.mask_path is not None for frame in scene.frames):
-        empty, full, areas, spans = [], [], {}, []
+        empty, full, areas, masks = [], [], {}, []
         for index, frame in enumerate(scene.frames):
             mask = frame.load_mask()
-            spans.append(colony_span([mask]))
+            masks.append(mask)
             if not mask.any():
                 empty.append(index)
             elif mask.mean() > FULL_MASK_SHARE:
@@ -121,7 +116,7 @@ def capture_warnings(scene: Scene, recipe: InputRecipe, needs_masks: bool) -> li
                                                   f"view's (views {_list(odd)}): some masks are wrong (they took the "
                                                   "background, or missed the colony); check masks/, or give --masks"))
         if recipe.capture == "photos":
-            found += _photo_span(scene, float(np.median([span for span in spans if span] or [0.0])))
+            found += _photo_span(scene, colony_span(masks))
     return found
 
 

@@ -36,7 +36,9 @@ RECONSTRUCT_KEY = "coralmeter_reconstruct"
 STEREO_PRESETS: tuple[str, ...] = ("default", "fast")
 COLONY_PIXELS = 282.0
 """How many pixels the colony spans in the shipped photo model's training photos (:func:`colony_span`; the median
-over its 448 colonies, 512×384 photos; 244-321 from the 5th to the 95th percentile)."""
+over its 448 colonies, 512×384 photos)."""
+TRAINED_SPAN = (244.0, 321.0)
+"""The same, 5th to 95th percentile (``benchmarks/photo_resolution.py --spans``)."""
 RESCALE_BAND = (0.8, 1.25)
 """A first pass whose colony spans within these factors of ``colony_pixels`` is kept; beyond, the photos are read
 again at the size that brings it to ``colony_pixels``."""
