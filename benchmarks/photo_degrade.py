@@ -1,0 +1,158 @@
+"""Colonies' photos spoilt as a real camera spoils them, for reading again (BENCHMARKS.md, "0.26.0").
+
+    python benchmarks/photo_degrade.py /work/data/photo_eval2 /work/data/pd_water --variant water --per-form 3
+
+Takes the first ``--per-form`` colonies (by id) of each growth form of a photo-rendered dataset
+(``benchmarks/photo_eval.sh``'s: reef floor, marker, texture) and writes a dataset OUT whose
+scenes hold the same cameras and the same colour images spoilt by ``--variant``:
+
+    clean     the images as they are (the baseline, read by the same code)
+    jpeg      JPEG at quality 50, then back (blocks and ringing at edges)
+    noise     sensor noise: Gaussian, 6/255 per channel and pixel
+    blur      defocus: Gaussian blur of 1.2 pixels
+    water     seawater's colour: red kept at 45 %, green at 85 %, and a blue-green veil
+              over a quarter of the light
+    exposure  each photo's exposure drawn between ×0.6 and ×1.5, and its white balance by ±10 %
+              a channel (a camera left on automatic)
+    all       water, exposure, blur 0.8 px, noise 4/255 and JPEG 70 together
+
+The meshes, masks and depth maps are linked, not copied (``reconstruct-dataset`` reads only the
+images and the cameras' focal lengths). The draws are seeded by ``--seed`` and the colony's
+id, so a rerun writes the same images; a colony already written is skipped, and each is
+written under a temporary name, then renamed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import io
+import json
+import os
+import shutil
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+from scipy import ndimage
+
+from coralmeter.io.dataset import Dataset
+
+VARIANTS = ("clean", "jpeg", "noise", "blur", "water", "exposure", "all")
+WATER_GAIN = np.array([0.45, 0.85, 1.0])
+"""Seawater's attenuation of red, green and blue over a colony's distance."""
+WATER_VEIL = np.array([0.05, 0.30, 0.38])
+"""The veiling light's colour (backscatter), sRGB in [0, 1]."""
+WATER_VEIL_SHARE = 0.25
+"""Share of each pixel's light that is veil."""
+
+
+def degrade(image: np.ndarray, variant: str, rng: np.random.Generator) -> np.ndarray:
+    """One RGB uint8 photo spoilt by ``variant`` (see the module's doc)."""
+    rgb = image[..., :3].astype(np.float64) / 255.0
+    if variant == "clean":
+        return image[..., :3].copy()
+    if variant == "jpeg":
+        return _jpeg(image[..., :3], 50)
+    if variant == "noise":
+        return _to_uint8(rgb + rng.normal(0.0, 6 / 255, rgb.shape))
+    if variant == "blur":
+        return _to_uint8(_blur(rgb, 1.2))
+    if variant == "water":
+        return _to_uint8(_water(rgb))
+    if variant == "exposure":
+        return _to_uint8(_exposure(rgb, rng))
+    if variant == "all":
+        spoilt = _blur(_exposure(_water(rgb), rng), 0.8)
+        return _jpeg(_to_uint8(spoilt + rng.normal(0.0, 4 / 255, rgb.shape)), 70)
+    raise SystemExit(f"unknown --variant {variant!r}: choose one of {', '.join(VARIANTS)}")
+
+
+def _water(rgb: np.ndarray) -> np.ndarray:
+    return rgb * WATER_GAIN * (1.0 - WATER_VEIL_SHARE) + WATER_VEIL * WATER_VEIL_SHARE
+
+
+def _exposure(rgb: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    gain = np.exp(rng.uniform(np.log(0.6), np.log(1.5)))
+    balance = rng.uniform(0.9, 1.1, 3)
+    return rgb * gain * balance
+
+
+def _blur(rgb: np.ndarray, sigma: float) -> np.ndarray:
+    return ndimage.gaussian_filter(rgb, sigma=(sigma, sigma, 0.0), mode="nearest")
+
+
+def _jpeg(image: np.ndarray, quality: int) -> np.ndarray:
+    buffer = io.BytesIO()
+    Image.fromarray(image).save(buffer, format="JPEG", quality=quality)
+    buffer.seek(0)
+    return np.asarray(Image.open(buffer).convert("RGB"))
+
+
+def _to_uint8(rgb: np.ndarray) -> np.ndarray:
+    return np.clip(np.round(rgb * 255.0), 0, 255).astype(np.uint8)
+
+
+def _chosen(source: Dataset, per_form: int) -> list:
+    kept, count = [], defaultdict(int)
+    for record in sorted(source.records(), key=lambda r: r.id):
+        if count[record.morphology] < per_form:
+            count[record.morphology] += 1
+            kept.append(record)
+    return kept
+
+
+def _seed(seed: int, coral_id: str) -> int:
+    return int.from_bytes(hashlib.sha256(f"{seed}:{coral_id}".encode()).digest()[:8], "little")
+
+
+def write_scene(source_scene: Path, scene: Path, variant: str, rng: np.random.Generator) -> None:
+    """The scene folder ``scene``: ``source_scene``'s cameras and spoilt images, its masks and depth linked."""
+    temporary = scene.with_name(scene.name + ".partial")
+    shutil.rmtree(temporary, ignore_errors=True)
+    (temporary / "images").mkdir(parents=True)
+    transforms = json.loads((source_scene / "transforms.json").read_text())
+    for frame in transforms["frames"]:
+        image = np.asarray(Image.open(source_scene / frame["file_path"]).convert("RGB"))
+        Image.fromarray(degrade(image, variant, rng)).save(temporary / frame["file_path"])
+    for folder in ("masks", "depth"):
+        if (source_scene / folder).is_dir():
+            os.symlink((source_scene / folder).resolve(), temporary / folder)
+    transforms.setdefault("coralmeter_degrade", {})["variant"] = variant
+    (temporary / "transforms.json").write_text(json.dumps(transforms, indent=1))
+    temporary.rename(scene)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("source", type=Path, help="a dataset rendered with colour images (photo_eval.sh's)")
+    parser.add_argument("out", type=Path)
+    parser.add_argument("--variant", required=True, choices=VARIANTS)
+    parser.add_argument("--per-form", type=int, default=3)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    source = Dataset(args.source).require()
+    records = _chosen(source, args.per_form)
+    out = Dataset(args.out)
+    written = 0
+    for record in records:
+        folder = out.coral_dir(record.id)
+        folder.mkdir(parents=True, exist_ok=True)
+        if not out.mesh_path(record.id).exists():
+            os.symlink(source.mesh_path(record.id).resolve(), out.mesh_path(record.id))
+        scene = out.scene_dir(record.id)
+        if (scene / "transforms.json").is_file():
+            continue
+        if not (source.scene_dir(record.id) / "transforms.json").is_file():
+            raise SystemExit(f"{record.id} has no rendered scene in {source.root}: render it first")
+        write_scene(source.scene_dir(record.id), scene, args.variant, np.random.default_rng(_seed(args.seed, record.id)))
+        written += 1
+    out.write_records(records)
+    out.write_info({"degraded_from": str(source.root), "variant": args.variant, "per_form": args.per_form,
+                    "seed": args.seed})
+    print(f"{len(records)} colonies in {out.root} ({written} written now), photos {args.variant}")
+
+
+if __name__ == "__main__":
+    main()
