@@ -16,6 +16,16 @@ scenes hold the same cameras and the same colour images spoilt by ``--variant``:
               a channel (a camera left on automatic)
     all       water, exposure, blur 0.8 px, noise 4/255 and JPEG 70 together
 
+``--masks REC …`` instead compares the masks of reconstructed datasets (``reconstruct-dataset``'s
+output of such a dataset) with the true masks of the renders they were photographed from, per
+growth form: mean IoU, and the holes inside the colony per photo (pieces of background that do
+not reach the photo's border), which the silhouette descriptors read as thin parts.
+
+``--texture DATASET …`` prints how many pixels the finest texture of each capture's photos spans
+(``coralmeter.reconstruct.masks.texture_scale``, median over a capture's photos, as ``reconstruct``
+and ``predict`` take it): median, 5th-95th percentile and largest over the captures, which is where
+``AGREEMENT_BLURRED_SCALE`` and ``trust.TRAINED_TEXTURE_SCALE`` come from.
+
 The meshes, masks and depth maps are linked, not copied (``reconstruct-dataset`` reads only the
 images and the cameras' focal lengths). The draws are seeded by ``--seed`` and the colony's
 id, so a rerun writes the same images; a colony already written is skipped, and each is
@@ -124,14 +134,77 @@ def write_scene(source_scene: Path, scene: Path, variant: str, rng: np.random.Ge
     temporary.rename(scene)
 
 
+def interior_holes(mask: np.ndarray) -> int:
+    """Pieces of background (4-connected) inside a mask that do not reach the photo's border."""
+    labels, count = ndimage.label(~mask)
+    edge = np.unique(np.r_[labels[0], labels[-1], labels[:, 0], labels[:, -1]])
+    return count - int(np.count_nonzero(edge))
+
+
+def compare_masks(reconstructed: list[Path]) -> None:
+    """Print mean mask IoU and interior holes per photo, per growth form, of each reconstructed dataset."""
+    print("| dataset | form | photos | mask IoU | holes a photo (true masks') |")
+    print("|---|---|---|---|---|")
+    for root in reconstructed:
+        dataset = Dataset(root).require()
+        source = Dataset(json.loads((dataset.root / "dataset.json").read_text())["photos_of"]).require()
+        by_form: dict[str, list[tuple[float, int, int]]] = defaultdict(list)
+        for record in dataset.records():
+            found = json.loads((dataset.scene_dir(record.id) / "transforms.json").read_text())
+            truth = json.loads((source.scene_dir(record.id) / "transforms.json").read_text())
+            true_masks = {Path(frame["file_path"]).stem: frame["mask_path"] for frame in truth["frames"]}
+            for frame in found["frames"]:
+                mask = np.asarray(Image.open(dataset.scene_dir(record.id) / frame["mask_path"])) > 0
+                true = np.asarray(Image.open(source.scene_dir(record.id) / true_masks[Path(frame["file_path"]).stem])) > 0
+                if true.shape != mask.shape:
+                    true = np.asarray(Image.fromarray(true).resize(mask.shape[::-1], Image.NEAREST))
+                union = np.count_nonzero(mask | true)
+                by_form[record.morphology].append((np.count_nonzero(mask & true) / union if union else 1.0,
+                                                   interior_holes(mask), interior_holes(true)))
+        for form in sorted(by_form) + ["all"]:
+            rows = np.array(by_form[form] if form != "all" else sum(by_form.values(), []))
+            print(f"| {root.name} | {form} | {len(rows)} | {rows[:, 0].mean():.3f} | {rows[:, 1].mean():.1f} "
+                  f"({rows[:, 2].mean():.1f}) |")
+
+
+def texture_scales(datasets: list[Path]) -> None:
+    """Print the spread over each dataset's captures of their photos' median texture scale."""
+    import cv2
+
+    from coralmeter.io.scene import load_scene
+    from coralmeter.reconstruct.masks import texture_scale
+
+    print("| dataset | captures | texture scale, pixels: median | 5-95 % | largest |")
+    print("|---|---|---|---|---|")
+    for root in datasets:
+        dataset = Dataset(root).require()
+        scales = []
+        for record in dataset.records():
+            scene = load_scene(dataset.scene_dir(record.id))
+            scales.append(np.median([texture_scale(cv2, cv2.cvtColor(frame.load_image(), cv2.COLOR_RGB2GRAY)
+                                                   .astype(np.float32)) for frame in scene.frames]))
+        low, median, high = np.percentile(scales, [5, 50, 95])
+        print(f"| {root.name} | {len(scales)} | {median:.2f} | {low:.2f}-{high:.2f} | {max(scales):.2f} |")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("source", type=Path, help="a dataset rendered with colour images (photo_eval.sh's)")
-    parser.add_argument("out", type=Path)
-    parser.add_argument("--variant", required=True, choices=VARIANTS)
+    parser.add_argument("source", type=Path, nargs="?", help="a dataset rendered with colour images (photo_eval.sh's)")
+    parser.add_argument("out", type=Path, nargs="?")
+    parser.add_argument("--variant", choices=VARIANTS)
     parser.add_argument("--per-form", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--masks", type=Path, nargs="+", metavar="REC", help="compare these reconstructed datasets' masks")
+    parser.add_argument("--texture", type=Path, nargs="+", metavar="DATASET", help="print the photos' texture scale")
     args = parser.parse_args()
+    if args.texture:
+        texture_scales(args.texture)
+        return
+    if args.masks:
+        compare_masks(args.masks)
+        return
+    if args.source is None or args.out is None or args.variant is None:
+        parser.error("give SOURCE OUT --variant NAME (or --masks REC …, or --texture DATASET …)")
     source = Dataset(args.source).require()
     records = _chosen(source, args.per_form)
     out = Dataset(args.out)

@@ -124,6 +124,41 @@ def test_a_photo_scene_whose_colony_spans_other_pixels_than_the_training_photos_
     assert not [w for w in capture_warnings(photos, RECIPE, True) if w["code"] == "capture_differs"]
 
 
+def test_a_photo_scene_of_blurred_photos_is_capture_differs(tmp_path, monkeypatch):
+    """Photos blurrier than the training photos (their finest texture spans more pixels) are read otherwise."""
+    import cv2
+
+    from coralmeter.reconstruct import masks
+
+    lobed_blob(4).export(tmp_path / "blob.ply")
+    render_scene(tmp_path / "blob.ply", tmp_path / "sharp", RenderConfig(width=160, height=120, views=6, texture=1.0,
+                                                                         background="reef"), seed=2)
+    shutil.copytree(tmp_path / "sharp", tmp_path / "blurred")
+    for image in (tmp_path / "blurred" / "images").iterdir():
+        Image.fromarray(cv2.GaussianBlur(np.asarray(Image.open(image).convert("RGB")), (0, 0), 2.0)).save(image)
+
+    def scale_and_warnings(name):
+        scene = load_scene(tmp_path / name)
+        photos = dataclasses.replace(scene, meta={RECONSTRUCT_KEY: {}})
+        scale = np.median([masks.texture_scale(cv2, cv2.cvtColor(f.load_image(), cv2.COLOR_RGB2GRAY).astype(np.float32))
+                           for f in scene.frames])
+        return scale, [w["message"] for w in capture_warnings(photos, InputRecipe(capture="photos"), False)
+                       if w["code"] == "capture_differs"], scene
+
+    sharp, _, _ = scale_and_warnings("sharp")
+    blurred, _, scene = scale_and_warnings("blurred")
+    assert blurred > sharp + 0.3
+    monkeypatch.setattr(masks, "AGREEMENT_BLURRED_SCALE", (sharp + blurred) / 2)
+    _, none, _ = scale_and_warnings("sharp")
+    _, found, _ = scale_and_warnings("blurred")
+    assert none == [] and len(found) == 1
+    assert f"spans {blurred:.2f} pixels" in found[0] and "in focus" in found[0]
+    # a scene made elsewhere, or read by a rendered-depth model, is not checked
+    for other in (capture_warnings(scene, InputRecipe(capture="photos"), False),
+                  capture_warnings(dataclasses.replace(scene, meta={RECONSTRUCT_KEY: {}}), RECIPE, False)):
+        assert "capture_differs" not in _codes(other)
+
+
 def _cloud(outliers, before=1000):
     return PointCloud(np.zeros((10, 3)), np.ones(10), np.zeros(3), 1.0,
                       meta={"n_before_selection": before, "n_outliers_for_scale": outliers})

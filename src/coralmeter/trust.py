@@ -11,7 +11,7 @@ Each warning is ``{"code": ..., "message": ...}`` with a stable short code:
 | ``mask_mismatch`` | some masks' areas lie more than 10 times from the median mask's: masks made from photos that took the background, or missed most of the colony |
 | ``extractor_forced`` | the cloud comes from another extractor than the model was trained on |
 | ``recipe_mismatch`` | the cloud was extracted with other options than the training clouds |
-| ``capture_differs`` | the scene was captured otherwise than the training scenes (render settings; for photos, a colony spanning other pixels than in the training photos) |
+| ``capture_differs`` | the scene was captured otherwise than the training scenes (render settings; for photos, a colony spanning other pixels than in the training photos, or photos blurrier than any of them) |
 | ``points_filtered`` | most points were dropped as outliers before the colony's size was measured |
 | ``out_of_range`` | descriptors of the capture lie beyond the training set's range (clamped at ±5σ) |
 | ``unfamiliar`` | the input is far from the training corals (descriptors, views, a second model's disagreement), so σ was widened more than ×1.5 (apart from the shape alarm's widening) |
@@ -28,6 +28,8 @@ them, is refused instead (:class:`~coralmeter.errors.CoralmeterError`).
 from __future__ import annotations
 
 from pathlib import Path
+
+import numpy as np
 
 from coralmeter.errors import CoralmeterError
 from coralmeter.extract.base import PointCloud
@@ -49,6 +51,12 @@ FULL_MASK_SHARE = 0.99
 """A mask covering more than this share of its image is ``mask_full``."""
 SPAN_MARGIN = 1.1
 """A photographed scene's span may lie this factor beyond :data:`TRAINED_SPAN` before ``capture_differs`` is raised."""
+TRAINED_TEXTURE_SCALE = (0.59, 0.78)
+"""5th and 95th percentiles, over the photo model's training captures, of the pixels their photos' finest texture spans
+(``reconstruct.masks.texture_scale``, median over a capture's photos; at most 0.82). Beyond
+``reconstruct.masks.AGREEMENT_BLURRED_SCALE`` (0.9) a scene is ``capture_differs``."""
+BLURRED_VOLUME_SHIFT = -0.10
+"""How much lower the photo model reads colonies' volumes from photos blurred by 1.2 pixels (BENCHMARKS.md, "0.26.0")."""
 MISMATCH_AREA_RATIO = 10.0
 """A mask whose area is more than this factor from the median mask's is ``mask_mismatch`` (a fan seen edge-on
 shows a fifth or so of its face-on area; a tabular colony's masks that missed it, a thirtieth of the three that did not)."""
@@ -117,6 +125,8 @@ def capture_warnings(scene: Scene, recipe: InputRecipe, needs_masks: bool) -> li
                                                   "background, or missed the colony); check masks/, or give --masks"))
         if recipe.capture == "photos":
             found += _photo_span(scene, colony_span(masks))
+    if recipe.capture == "photos":
+        found += _photo_blur(scene)
     return found
 
 
@@ -136,6 +146,28 @@ def _photo_span(scene: Scene, span: float) -> list[WarningEntry]:
     return [warning("capture_differs", f"the colony spans only {span:.0f} pixels in the scene's photos, against "
                                        f"{low:.0f}-{high:.0f} in the photo model's training photos: expect larger "
                                        "errors; photograph the colony larger in the frame, or give larger photos")]
+
+
+def _photo_blur(scene: Scene) -> list[WarningEntry]:
+    """``capture_differs`` when a scene of the photo path was reconstructed from photos blurrier than any of the
+    photo model's training photos (the median over its photos of ``texture_scale``)."""
+    if RECONSTRUCT_KEY not in scene.meta or any(frame.image_path is None for frame in scene.frames):
+        return []
+    try:
+        import cv2
+    except ImportError:
+        return []
+    from coralmeter.reconstruct.masks import AGREEMENT_BLURRED_SCALE, texture_scale
+
+    blur = float(np.median([texture_scale(cv2, cv2.cvtColor(frame.load_image(), cv2.COLOR_RGB2GRAY).astype(np.float32))
+                            for frame in scene.frames]))
+    if blur <= AGREEMENT_BLURRED_SCALE:
+        return []
+    low, high = TRAINED_TEXTURE_SCALE
+    return [warning("capture_differs", f"the photos are blurred: their finest texture spans {blur:.2f} pixels, against "
+                                       f"{low:.2f}-{high:.2f} in the photo model's training photos, and the model reads "
+                                       f"blurred colonies smaller ({BLURRED_VOLUME_SHIFT:+.0%} in volume at a 1.2-pixel "
+                                       "blur); photograph the colony in focus, with a faster shutter")]
 
 
 def _unregistered(scene: Scene) -> list[WarningEntry]:

@@ -299,6 +299,30 @@ def test_ground_agreement_tells_the_ground_from_what_stands_on_it(reef):
     assert np.mean(found_ground) >= 0.25  # textured ground is found (not all: shaded ripples change with the light)
 
 
+def test_ground_agreement_on_blurred_photos_keeps_the_colony_off_the_ground(reef):
+    """Blur (defocus, motion) makes small windows of colony correlate with the warped ground by chance: the
+    photos are compared at a size at which they are sharp again, so the colony is rarely taken for ground."""
+    import cv2
+
+    blurred = [cv2.GaussianBlur(photo, (0, 0), 1.5) for photo in reef.images]
+    found = masks.ground_agreement(blurred, reef.cameras, _ground(reef), TOY_TOP)
+    on_colony = np.mean([(on_ground & truth).sum() / truth.sum() for (on_ground, _), truth in zip(found, reef.truths)])
+    ground = np.mean([on_ground[~truth].mean() for (on_ground, _), truth in zip(found, reef.truths)])
+    assert on_colony <= 0.035  # compared as they are: 0.047
+    assert ground >= 0.04  # compared as they are: 0.014
+    assert np.mean([raised[truth].mean() for (_, raised), truth in zip(found, reef.truths)]) >= 0.08
+
+
+def test_texture_scale_grows_with_blur():
+    import cv2
+
+    texture = cv2.GaussianBlur(np.random.default_rng(5).normal(128, 40, (240, 320)).astype(np.float32), (0, 0), 0.6)
+    scales = [masks.texture_scale(cv2, cv2.GaussianBlur(texture, (0, 0), sigma) if sigma else texture)
+              for sigma in (0, 1.0, 1.5)]
+    assert scales[0] < masks.AGREEMENT_BLURRED_SCALE < scales[1] < scales[2]
+    assert masks.texture_scale(cv2, np.full((40, 50), 90, np.float32)) == 0.0
+
+
 @pytest.mark.parametrize("eye_height", [1.5, -0.5])  # a camera above the ground, and one below it
 def test_ground_homography_maps_a_pixel_where_its_ground_point_projects(eye_height):
     """The plane's homography, its hit test and its depth row agree with casting each ray onto the ground

@@ -92,6 +92,11 @@ COLONY_TOP_MARGIN = 1.2
 """The colony's cylinder reaches this multiple of its highest points' height above the ground."""
 AGREEMENT_MAX_SIDE = 1024
 """The ground-plane agreement test runs on photos shrunk to this longer side."""
+AGREEMENT_BLURRED_SCALE = 0.9
+"""Photos whose finest texture spans more pixels than this are blurred (``texture_scale``, median over the
+photos; the photo model's training captures: 0.59-0.78, at most 0.82). They are compared shrunk by
+``(AGREEMENT_BLURRED_SCALE / scale)²``, so that a 1.4-pixel texture spans 0.6 pixels: a blur's texture
+lacks a sharp photo's finest detail at any size, so it is shrunk beyond a sharp photo's 0.7."""
 AGREEMENT_NEIGHBOURS = 4
 """Nearest cameras whose photos, warped through the ground plane, are compared with each photo."""
 AGREEMENT_MAX_ANGLE_DEG = 30.0
@@ -854,6 +859,11 @@ def ground_agreement(images: list[np.ndarray], cameras: list[Camera], ground: tu
     neighbour that sees it disagrees. Pixels without texture, and those whose ray misses the
     ground or leaves the neighbours' photos, are neither: GrabCut decides there.
 
+    Blurred photos (``texture_scale`` above ``AGREEMENT_BLURRED_SCALE``) are compared shrunk,
+    so that their finest texture spans fewer pixels: in a small window a blurred colony's
+    smooth texture correlates with the warped ground by chance, and those pixels, sure
+    background for GrabCut, became holes in the colony's masks (BENCHMARKS.md, "0.26.0").
+
     Args:
         images: the photos, RGB (or grey) uint8, all of one camera's size each.
         cameras: their cameras, scene axes (+Z up).
@@ -870,12 +880,16 @@ def ground_agreement(images: list[np.ndarray], cameras: list[Camera], ground: tu
     normal, offset, _ = ground
     if len(cameras) < 2:
         return [(np.zeros(image.shape[:2], bool), np.zeros(image.shape[:2], bool)) for image in images]
-    small, greys = [], []
-    for image, camera in zip(images, cameras):
-        shrink = min(1.0, AGREEMENT_MAX_SIDE / max(camera.width, camera.height))
+    shrinks = [min(1.0, AGREEMENT_MAX_SIDE / max(camera.width, camera.height)) for camera in cameras]
+    greys = [cv2.cvtColor(_rgb(image), cv2.COLOR_RGB2GRAY) for image in images]
+    blur = float(np.median([texture_scale(cv2, cv2.resize(grey, None, fx=shrink, fy=shrink, interpolation=cv2.INTER_AREA)
+                                          .astype(np.float32)) for grey, shrink in zip(greys, shrinks)]))
+    soften = min(1.0, (AGREEMENT_BLURRED_SCALE / blur) ** 2) if blur > 0 else 1.0
+    small = []
+    for index, (grey, camera) in enumerate(zip(greys, cameras)):
+        shrink = shrinks[index] * soften
         size = (max(1, round(camera.width * shrink)), max(1, round(camera.height * shrink)))
-        grey = cv2.cvtColor(_rgb(image), cv2.COLOR_RGB2GRAY)
-        greys.append(cv2.resize(grey, size, interpolation=cv2.INTER_AREA).astype(np.float32))
+        greys[index] = cv2.resize(grey, size, interpolation=cv2.INTER_AREA).astype(np.float32)
         small.append(camera.resized(*size))
     positions = np.array([camera.position for camera in cameras])
     count = min(AGREEMENT_NEIGHBOURS, len(cameras) - 1)
@@ -1014,3 +1028,22 @@ def _window_stats(cv2, grey: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     mean = cv2.boxFilter(grey, -1, window)
     square = cv2.boxFilter(grey * grey, -1, window)
     return mean, np.sqrt(np.maximum(square - mean * mean, 0.0))
+
+
+def texture_scale(cv2, grey: np.ndarray) -> float:
+    """How many pixels a photo's finest texture spans: 0.5-0.85 for a sharp photo, more when it is blurred.
+
+    The correlation ρ of neighbouring pixels of the photo's detail (the photo less its 9-pixel
+    box mean, so that shading does not count), read as a Gaussian texture's scale
+    ``s = 1 / sqrt(-4 ln ρ)`` (ρ = exp(-1 / 4s²)); 0 for a photo without detail.
+
+    Shape:
+        grey: (H, W) float32.
+    """
+    detail = grey - cv2.blur(grey, (9, 9))
+    across, down = detail[:, :-1] * detail[:, 1:], detail[:-1, :] * detail[1:, :]
+    power = float(np.mean(detail * detail))
+    if not power > 0:
+        return 0.0
+    rho = 0.5 * (float(np.mean(across)) + float(np.mean(down))) / power
+    return float(1.0 / np.sqrt(-4.0 * np.log(rho))) if 0.0 < rho < 1.0 else 0.0
