@@ -94,3 +94,34 @@ def test_every_variant_changes_a_photo_and_keeps_its_size(variant):
     spoilt = degrade.degrade(image, variant, np.random.default_rng(2))
     assert spoilt.shape == image.shape and spoilt.dtype == np.uint8
     assert np.abs(spoilt.astype(int) - image).mean() > 1.0
+
+
+def test_interior_holes_count_background_inside_the_mask_only():
+    degrade = _module()
+    mask = np.zeros((20, 30), bool)
+    mask[2:18, 2:28] = True
+    assert degrade.interior_holes(mask) == 0
+    mask[5:7, 5:7] = False
+    mask[10:12, 20:23] = False
+    assert degrade.interior_holes(mask) == 2
+    mask[0:20, 14] = False  # a gap from edge to edge opens onto the border: not a hole
+    assert degrade.interior_holes(mask) == 2
+
+
+def test_masks_mode_compares_reconstructed_masks_with_the_true_ones(tmp_path):
+    source = _photo_dataset(tmp_path / "src", ["fan"])
+    rec = Dataset(tmp_path / "rec")
+    scene = rec.scene_dir("coral_000000")
+    (scene / "masks").mkdir(parents=True)
+    frames = json.loads((source.scene_dir("coral_000000") / "transforms.json").read_text())["frames"]
+    holed = np.full((32, 48), 255, np.uint8)
+    holed[10:13, 10:13] = 0
+    for view, frame in enumerate(frames):
+        Image.fromarray(holed if view == 0 else np.full((32, 48), 255, np.uint8)).save(scene / frame["mask_path"])
+    (scene / "transforms.json").write_text(json.dumps({"frames": frames}))
+    rec.write_records(source.records())
+    rec.write_info({"photos_of": str(source.root)})
+    done = _run("--masks", rec.root)
+    assert done.returncode == 0, done.stderr
+    row = [line for line in done.stdout.splitlines() if line.startswith("| rec | all |")][0]
+    assert row.split("|")[3:6] == [" 2 ", f" {(1 - 9 / (32 * 48) / 2):.3f} ", " 0.5 (0.0) "]
