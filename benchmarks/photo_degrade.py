@@ -22,8 +22,8 @@ growth form: mean IoU, and the holes inside the colony per photo (pieces of back
 not reach the photo's border), which the silhouette descriptors read as thin parts.
 
 ``--texture DATASET …`` prints how many pixels the finest texture of each capture's photos spans
-(``coralmeter.reconstruct.masks.texture_scale``, median over a capture's photos, as ``reconstruct``
-and ``predict`` take it): median, 5th-95th percentile and largest over the captures, which is where
+(``coralmeter.reconstruct.masks.capture_texture_scale``, the median over a capture's photos that
+``reconstruct`` and ``predict`` take): median, 5th-95th percentile and largest over the captures, which is where
 ``AGREEMENT_BLURRED_SCALE`` and ``trust.TRAINED_TEXTURE_SCALE`` come from.
 
 The meshes, masks and depth maps are linked, not copied (``reconstruct-dataset`` reads only the
@@ -169,10 +169,8 @@ def compare_masks(reconstructed: list[Path]) -> None:
 
 def texture_scales(datasets: list[Path]) -> None:
     """Print the spread over each dataset's captures of their photos' median texture scale."""
-    import cv2
-
     from coralmeter.io.scene import load_scene
-    from coralmeter.reconstruct.masks import texture_scale
+    from coralmeter.reconstruct.masks import capture_texture_scale
 
     print("| dataset | captures | texture scale, pixels: median | 5-95 % | largest |")
     print("|---|---|---|---|---|")
@@ -181,8 +179,7 @@ def texture_scales(datasets: list[Path]) -> None:
         scales = []
         for record in dataset.records():
             scene = load_scene(dataset.scene_dir(record.id))
-            scales.append(np.median([texture_scale(cv2, cv2.cvtColor(frame.load_image(), cv2.COLOR_RGB2GRAY)
-                                                   .astype(np.float32)) for frame in scene.frames]))
+            scales.append(capture_texture_scale([frame.load_image() for frame in scene.frames]))
         low, median, high = np.percentile(scales, [5, 50, 95])
         print(f"| {root.name} | {len(scales)} | {median:.2f} | {low:.2f}-{high:.2f} | {max(scales):.2f} |")
 

@@ -29,9 +29,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
-from coralmeter.errors import CoralmeterError
+from coralmeter.errors import CoralmeterError, MissingExtraError
 from coralmeter.extract.base import PointCloud
 from coralmeter.inference import Prediction
 from coralmeter.novelty import WIDENED_WARNING
@@ -150,17 +148,15 @@ def _photo_span(scene: Scene, span: float) -> list[WarningEntry]:
 
 def _photo_blur(scene: Scene) -> list[WarningEntry]:
     """``capture_differs`` when a scene of the photo path was reconstructed from photos blurrier than any of the
-    photo model's training photos (the median over its photos of ``texture_scale``)."""
+    photo model's training photos (``reconstruct.masks.capture_texture_scale``)."""
     if RECONSTRUCT_KEY not in scene.meta or any(frame.image_path is None for frame in scene.frames):
         return []
-    try:
-        import cv2
-    except ImportError:
-        return []
-    from coralmeter.reconstruct.masks import AGREEMENT_BLURRED_SCALE, texture_scale
+    from coralmeter.reconstruct.masks import AGREEMENT_BLURRED_SCALE, capture_texture_scale
 
-    blur = float(np.median([texture_scale(cv2, cv2.cvtColor(frame.load_image(), cv2.COLOR_RGB2GRAY).astype(np.float32))
-                            for frame in scene.frames]))
+    try:
+        blur = capture_texture_scale([frame.load_image() for frame in scene.frames])
+    except MissingExtraError:
+        return []
     if blur <= AGREEMENT_BLURRED_SCALE:
         return []
     low, high = TRAINED_TEXTURE_SCALE

@@ -882,8 +882,8 @@ def ground_agreement(images: list[np.ndarray], cameras: list[Camera], ground: tu
         return [(np.zeros(image.shape[:2], bool), np.zeros(image.shape[:2], bool)) for image in images]
     shrinks = [min(1.0, AGREEMENT_MAX_SIDE / max(camera.width, camera.height)) for camera in cameras]
     greys = [cv2.cvtColor(_rgb(image), cv2.COLOR_RGB2GRAY) for image in images]
-    blur = float(np.median([texture_scale(cv2, cv2.resize(grey, None, fx=shrink, fy=shrink, interpolation=cv2.INTER_AREA)
-                                          .astype(np.float32)) for grey, shrink in zip(greys, shrinks)]))
+    blur = capture_texture_scale([cv2.resize(grey, None, fx=shrink, fy=shrink, interpolation=cv2.INTER_AREA)
+                                  for grey, shrink in zip(greys, shrinks)])
     soften = min(1.0, (AGREEMENT_BLURRED_SCALE / blur) ** 2) if blur > 0 else 1.0
     small = []
     for index, (grey, camera) in enumerate(zip(greys, cameras)):
@@ -1028,6 +1028,17 @@ def _window_stats(cv2, grey: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     mean = cv2.boxFilter(grey, -1, window)
     square = cv2.boxFilter(grey * grey, -1, window)
     return mean, np.sqrt(np.maximum(square - mean * mean, 0.0))
+
+
+def capture_texture_scale(images: list[np.ndarray]) -> float:
+    """How blurred a capture is: the median over its photos of ``texture_scale``, at the photos' size.
+
+    Shape:
+        images: each (H, W, 3) RGB or (H, W) grey, uint8.
+    """
+    cv2 = _cv2()
+    greys = [image if np.ndim(image) == 2 else cv2.cvtColor(_rgb(image), cv2.COLOR_RGB2GRAY) for image in images]
+    return float(np.median([texture_scale(cv2, np.asarray(grey, np.float32)) for grey in greys]))
 
 
 def texture_scale(cv2, grey: np.ndarray) -> float:
