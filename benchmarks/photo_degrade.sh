@@ -14,14 +14,19 @@
 #       --sets clean=DATA/pd_clean_rec jpeg=DATA/pd_jpeg_rec …
 #   python benchmarks/photo_resolution.py --compare clean=DATA/gen_degrade/photos/clean jpeg=DATA/gen_degrade/photos/jpeg …
 #
+# SOURCE (default photo_eval2) and PREFIX (default pd) name another photo-rendered set of DATA and
+# the folders it goes to: SOURCE=photo_blurfit PREFIX=pb PER_FORM=4 (benchmarks/photo_blur.sh).
+#
 # Resumable: every step skips what it has written.
 source "$(dirname "$0")/photo_common.sh" "$@"
 shift
 variants=("${@:-clean jpeg noise blur water exposure all}")
+SOURCE=${SOURCE:-photo_eval2}
+PREFIX=${PREFIX:-pd}
 for variant in ${variants[*]}; do
-    $PY benchmarks/photo_degrade.py "$DATA/photo_eval2" "$DATA/pd_$variant" --variant "$variant" \
+    $PY benchmarks/photo_degrade.py "$DATA/$SOURCE" "$DATA/${PREFIX}_$variant" --variant "$variant" \
         --per-form "${PER_FORM:-3}"
-    $CM reconstruct-dataset --source "$DATA/pd_$variant" --out "$DATA/pd_${variant}_rec" --stereo fast \
+    $CM reconstruct-dataset --source "$DATA/${PREFIX}_$variant" --out "$DATA/${PREFIX}_${variant}_rec" --stereo fast \
         --sfm-share 1.0 --workers 2
-    $CM extract --dataset "$DATA/pd_${variant}_rec" --extractor depth --workers 2
+    $CM extract --dataset "$DATA/${PREFIX}_${variant}_rec" --extractor depth --workers 2
 done

@@ -1,5 +1,6 @@
 """σ widening for inputs unlike the training set (coralmeter.novelty, coralmeter calibrate)."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -16,7 +17,8 @@ from coralmeter.models.descriptors import model_descriptors
 from coralmeter.models.regressor import build_regressor
 from coralmeter.models.settings import ModelSettings
 from coralmeter.novelty import (FAR_DISAGREEMENT, FEATURES, CalibrationRow, EmbeddingReference, Novelty, coverage,
-                                disagreement, fit_alarm_widening, fit_shape_alarm, fit_widening, one_sidedness)
+                                disagreement, fit_alarm_widening, fit_blur_widening, fit_shape_alarm, fit_widening,
+                                one_sidedness)
 from coralmeter.recipe import InputRecipe
 from coralmeter.trust import novelty_warnings
 
@@ -452,3 +454,120 @@ def test_calibrate_refuses_a_second_opinion_it_would_not_find_or_not_fit(tmp_pat
         calibrate(tmp_path / "model.pt", tmp_path, [tmp_path], tmp_path / "out.pt",
                   second_opinion=tmp_path / "elsewhere" / "other.pt")
     assert not (tmp_path / "out.pt").exists()
+
+
+def _blur_row(texture_scale, error, source="blurred") -> CalibrationRow:
+    row = _alarm_row(error=error, source=source)
+    row.texture_scale = texture_scale
+    return row
+
+
+def test_the_blur_widening_covers_90_percent_of_the_blurred_captures_and_no_others():
+    novelty = _alarmed_novelty()
+    # eleven blurred captures, 1.0, 1.1, … 2.0 times 1.645 σ off: ×1.9 holds 10 of them (91 %); sharp captures
+    # and those not measured (not photos), farther off, do not count
+    blurred = [_blur_row(1.2 + 0.01 * k, Z_90 * 0.01 * k) for k in range(10, 21)]
+    others = [_blur_row(0.7, 0.9)] * 30 + [_blur_row(None, 0.9)] * 30
+    fit_blur_widening(blurred + others, novelty, 0.9)
+    assert novelty.blur_widening == pytest.approx({"volume": 1.9, "surface_area": 1.9})
+    assert novelty.blur_range == pytest.approx((0.9, 1.4))
+    plain = novelty.relative_std("volume", 0.1, np.zeros(5))
+    assert novelty.relative_std("volume", 0.1, np.zeros(5), texture_scale=1.3) == pytest.approx(1.9 * plain)
+    for sharp in (0.9, 0.7, None):
+        assert novelty.relative_std("volume", 0.1, np.zeros(5), texture_scale=sharp) == pytest.approx(plain)
+    assert coverage(blurred, "volume", novelty) == pytest.approx(10 / 11)
+    # blurrier than any blurred calibration capture: named, as a feature beyond the calibration corals is
+    assert novelty.beyond_calibration(np.zeros(5), 1.5) == ["texture_scale"]
+    assert novelty.beyond_calibration(np.zeros(5), 1.3) == novelty.beyond_calibration(np.zeros(5)) == []
+    restored = Novelty.from_dict(novelty.to_dict())
+    assert restored.blur_widening == novelty.blur_widening and restored.blur_range == novelty.blur_range
+    earlier = novelty.to_dict()
+    del earlier["blur_widening"], earlier["blur_range"]
+    assert Novelty.from_dict(earlier).blur_widening is None and not Novelty.from_dict(earlier).blurred(1.3)
+    # never narrower; too few blurred captures are refused
+    fit_blur_widening([_blur_row(1.3, 0.001)] * 5, novelty, 0.9)
+    assert novelty.blur_widening == {"volume": 1.0, "surface_area": 1.0}
+    with pytest.raises(CoralmeterError, match="at least 5 captures whose photos' texture spans more than 0.9"):
+        fit_blur_widening(blurred[:4] + others, novelty, 0.9)
+
+
+def _photo_model() -> LoadedModel:
+    model = _widened(_model())
+    model.recipe = dataclasses.replace(RECIPE, capture="photos")
+    return model
+
+
+def test_calibrate_with_blurred_photos_alone_keeps_the_rest_of_the_calibration(tmp_path, monkeypatch):
+    from coralmeter.evaluate import calibrate as calibration
+
+    export_weights(_photo_model(), tmp_path / "photos.pt")
+    measured = []
+
+    def rows(model, novelty, root, split="all", source=None, progress=False, extractor=None, texture=False):
+        measured.append((root, texture))
+        return [_blur_row(1.2 + 0.01 * k, Z_90 * 0.01 * k * 3.0, source=root.name) for k in range(10, 21)]
+
+    monkeypatch.setattr(calibration, "calibration_rows", rows)
+    report = calibrate(tmp_path / "photos.pt", None, [], tmp_path / "blur.pt", blurred=[tmp_path / "pb_blur_rec"])
+    assert measured == [(tmp_path / "pb_blur_rec", True)]
+    before, after = load_model(tmp_path / "photos.pt").novelty, load_model(tmp_path / "blur.pt").novelty
+    assert after.scale == before.scale and after.weights == before.weights and before.blur_widening is None
+    assert after.blur_widening["volume"] > 1.0 and after.blur_range == pytest.approx((0.9, 1.4))
+    assert after.fitted_on["blur_sources"] == {"pb_blur_rec": 11}
+    entry = report["pb_blur_rec (blurred)"]
+    assert entry["n"] == 11 and entry["volume"]["coverage_before"] < 0.9 <= entry["volume"]["coverage_after"]
+    # a model of rendered scenes, or one without a widening, is refused before anything is written
+    export_weights(_widened(_model()), tmp_path / "rendered.pt")
+    with pytest.raises(CoralmeterError, match="only a photo model's σ widens for blurred photos"):
+        calibrate(tmp_path / "rendered.pt", None, [], tmp_path / "out.pt", blurred=[tmp_path / "pb_blur_rec"])
+    plain = _model()
+    plain.recipe = dataclasses.replace(RECIPE, capture="photos")
+    export_weights(plain, tmp_path / "plain.pt")
+    with pytest.raises(CoralmeterError, match="no σ widening to add the blur's to"):
+        calibrate(tmp_path / "plain.pt", None, [], tmp_path / "out.pt", blurred=[tmp_path / "pb_blur_rec"])
+    with pytest.raises(CoralmeterError, match="--reference"):
+        calibrate(tmp_path / "photos.pt", None, [tmp_path], tmp_path / "out.pt")
+    assert not (tmp_path / "out.pt").exists()
+
+
+def test_predict_widens_sigma_for_a_scene_of_blurred_photos_and_leaves_mu(tmp_path):
+    import shutil
+
+    import cv2
+    from PIL import Image
+
+    from coralmeter.io.scene import load_scene
+    from coralmeter.reconstruct.pipeline import RECONSTRUCT_KEY, photo_texture_scale
+    from coralmeter.render import RenderConfig, render_scene
+    from shapes import lobed_blob
+
+    lobed_blob(4).export(tmp_path / "blob.ply")
+    render_scene(tmp_path / "blob.ply", tmp_path / "sharp", RenderConfig(width=160, height=120, views=6, texture=1.0,
+                                                                         background="reef"), seed=2)
+    shutil.copytree(tmp_path / "sharp", tmp_path / "blurred")
+    for image in (tmp_path / "blurred" / "images").iterdir():
+        Image.fromarray(cv2.GaussianBlur(np.asarray(Image.open(image).convert("RGB")), (0, 0), 2.0)).save(image)
+    sharp, blurred = (dataclasses.replace(load_scene(tmp_path / name), meta={RECONSTRUCT_KEY: {}})
+                      for name in ("sharp", "blurred"))
+    sharp_scale, blurred_scale = photo_texture_scale(sharp), photo_texture_scale(blurred)
+    assert blurred_scale > sharp_scale + 0.3
+    assert photo_texture_scale(load_scene(tmp_path / "blurred")) is None  # not a scene reconstruct made
+
+    model = _photo_model()
+    model.novelty.blur_widening = {"volume": 2.0, "surface_area": 1.5}
+    model.novelty.blur_range = ((sharp_scale + blurred_scale) / 2, blurred_scale + 0.1)
+    cloud = _cloud(seed=99)
+    plain, widened = predict_cloud(model, cloud, scene=sharp), predict_cloud(model, cloud, scene=blurred)
+    assert (widened.volume, widened.surface_area) == (plain.volume, plain.surface_area)
+    assert widened.volume_std == pytest.approx(2.0 * plain.volume_std)
+    assert widened.surface_area_std == pytest.approx(1.5 * plain.surface_area_std)
+    assert widened.novelty["texture_scale"] == pytest.approx(blurred_scale)
+    assert widened.novelty["blur_widening"] == {"volume": 2.0, "surface_area": 1.5}
+    assert plain.novelty["blur_widening"] is None and plain.novelty["texture_scale"] == pytest.approx(sharp_scale)
+    # the blur's part of the widening is told by capture_differs, not by unfamiliar
+    assert novelty_warnings(widened) == novelty_warnings(plain)
+    model.novelty.blur_range = (model.novelty.blur_range[0], blurred_scale - 0.05)
+    assert predict_cloud(model, cloud, scene=blurred).novelty["beyond_calibration"] == ["texture_scale"]
+    # without a blur widening the photos are not read at all
+    model.novelty.blur_widening = None
+    assert predict_cloud(model, cloud, scene=blurred).novelty["texture_scale"] is None

@@ -152,7 +152,7 @@ def test_a_photo_scene_of_blurred_photos_is_capture_differs(tmp_path, monkeypatc
     _, none, _ = scale_and_warnings("sharp")
     _, found, _ = scale_and_warnings("blurred")
     assert none == [] and len(found) == 1
-    assert f"spans {blurred:.2f} pixels" in found[0] and "in focus" in found[0]
+    assert f"spans {blurred:.2f} pixels" in found[0] and "in focus" in found[0] and "widens σ" in found[0]
     # a scene made elsewhere, or read by a rendered-depth model, is not checked
     for other in (capture_warnings(scene, InputRecipe(capture="photos"), False),
                   capture_warnings(dataclasses.replace(scene, meta={RECONSTRUCT_KEY: {}}), RECIPE, False)):

@@ -238,18 +238,19 @@ def filter_corals(run: Path, dataset: Path, out: Path, share: float = 0.03,
     print(f"flagged {len(flagged)} corals, kept {len(kept)}; ids in {out}")
 
 
-def calibrate(fit: list[Path], reference: Path, out: Path, checkpoint: Optional[Path] = None,
+def calibrate(out: Path, fit: Optional[list[Path]] = None, reference: Optional[Path] = None,
+              checkpoint: Optional[Path] = None,
               reference_split: Literal[SPLITS + ("all",)] = "train", fit_split: Literal[SPLITS + ("all",)] = "all",
               keep_widening: bool = False, unlike: Optional[list[Path]] = None,
-              second_opinion: Optional[Path] = None) -> None:
+              second_opinion: Optional[Path] = None, blurred: Optional[list[Path]] = None) -> None:
     """Fit how σ widens for inputs unlike the training set; write the calibrated model.
 
     Args:
+        out: the calibrated model file to write (.pt).
         fit: calibration datasets held out from training, each one source (the validation split,
             other captures, other generators), extracted as the model's recipe says; DIR@carve
             reads a dataset's carve clouds instead, forced on the model (as predict --force).
         reference: a dataset of the model's training corals, extracted as trained.
-        out: the calibrated model file to write (.pt).
         checkpoint: the model to calibrate (default: the shipped model).
         reference_split: which corals of the reference dataset.
         fit_split: which corals of each calibration dataset.
@@ -262,20 +263,30 @@ def calibrate(fit: list[Path], reference: Path, out: Path, checkpoint: Optional[
         second_opinion: a second model trained on other inputs (e.g. the shipped default.pt beside a photo
             model): σ also widens with how far its answer lies from the model's; predict runs it too, so it
             must stay beside --out or among the shipped weights.
+        blurred: a photo model's calibration datasets of held-out colonies photographed blurred
+            (reconstruct-dataset's output): their blurred captures fit how much σ widens for photos blurrier
+            than the training photos. Given alone (no --fit, --reference), the model's calibration is
+            kept and only this is fitted.
     """
     from coralmeter.evaluate.calibrate import calibrate as run_calibration
     from coralmeter.inference import load_model
 
-    report = run_calibration(checkpoint, reference, fit, out, reference_split=reference_split, fit_split=fit_split,
-                             keep_widening=keep_widening, unlike=unlike or [], second_opinion=second_opinion)
+    report = run_calibration(checkpoint, reference, fit or [], out, reference_split=reference_split,
+                             fit_split=fit_split, keep_widening=keep_widening, unlike=unlike or [],
+                             second_opinion=second_opinion, blurred=blurred or [])
     print(f"{'source':24s} {'n':>4s}  volume 90% coverage  area 90% coverage  unfamiliar_shape")
     for source, entry in report.items():
         v, a = entry["volume"], entry["surface_area"]
         print(f"{source:24s} {entry['n']:4d}  {v['coverage_before']:.2f} → {v['coverage_after']:.2f}"
               f"          {a['coverage_before']:.2f} → {a['coverage_after']:.2f}        {entry['unfamiliar_shape']:.2f}")
-    widening = load_model(out).novelty.alarm_widening
+    novelty = load_model(out).novelty
+    widening = novelty.alarm_widening
     if widening:
         print(f"σ of an unfamiliar shape widened ×{widening['volume']:.2f} (volume), ×{widening['surface_area']:.2f} (area)")
+    if novelty.blur_widening:
+        low, high = novelty.blur_range
+        print(f"σ of blurred photos (texture beyond {low:.2f} px; calibrated to {high:.2f} px) widened "
+              f"×{novelty.blur_widening['volume']:.2f} (volume), ×{novelty.blur_widening['surface_area']:.2f} (area)")
     print(f"written to {out}")
 
 

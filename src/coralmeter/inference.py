@@ -223,10 +223,11 @@ class Prediction:
     novelty: dict[str, Any] | None = None
     """With a σ widening: ``{"descriptor_distance", "embedding_distance", "views", "one_sided", "extractor_forced", "widening": {target: factor},
     "beyond_calibration": [feature, ...], "unfamiliar_shape", "shape_alarm", "alarm_widening": {target: factor} | None,
-    "second_opinion": {"checkpoint", target: μ} | None}``
+    "second_opinion": {"checkpoint", target: μ} | None, "texture_scale", "blur_widening": {target: factor} | None}``
     (the distance in units of a typical training coral's; the scene's views and one-sidedness,
     None without a scene, when they count as the training scenes'; the factor by which σ was
-    widened in all, and the part of it the shape alarm gave; the second model's normalised answers)."""
+    widened in all, and the parts of it the shape alarm and blurred photos gave; the second model's normalised
+    answers; the pixels the finest texture of the scene's photos spans, None when not measured)."""
     network_std: dict[str, float] | None = None
     """Per target, the network's σ (its variance plus the passes' spread) before any calibration."""
     embedding: np.ndarray | None = field(default=None, repr=False, compare=False)
@@ -237,6 +238,16 @@ def standardised_descriptors(model: LoadedModel, descriptors: np.ndarray) -> np.
     """Descriptors in training standard deviations (as the heads see them, before clamping)."""
     network = model.network
     return ((torch.as_tensor(descriptors) - network.descriptor_mean) / network.descriptor_std).numpy()
+
+
+def scene_texture_scale(scene: Scene | None) -> float | None:
+    """How many pixels the finest texture of a photo-path scene's photos spans (None for no scene, or one of
+    another kind: ``reconstruct.pipeline.photo_texture_scale``)."""
+    if scene is None:
+        return None
+    from coralmeter.reconstruct.pipeline import photo_texture_scale
+
+    return photo_texture_scale(scene)
 
 
 def capture_geometry(scene: Scene | str | Path | None, centre: np.ndarray) -> tuple[int | None, float | None]:
@@ -293,7 +304,12 @@ def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: 
         values[f"{target}_std"] = network_std[target] * (model.calibration[target] if calibrated else 1.0)
     novelty = None
     if model.novelty is not None and calibrated:
+        if scene is not None and not isinstance(scene, Scene):
+            from coralmeter.io.scene import load_scene
+
+            scene = load_scene(scene)
         views, one_sided = capture_geometry(scene, cloud.centre)
+        texture = scene_texture_scale(scene) if model.novelty.blur_widening is not None else None
         forced = cloud.meta.get("extractor") != recipe.extractor
         standard = None if descriptors is None else standardised_descriptors(model, descriptors[0].numpy())
         second = second_answer(model, cloud, passes, seed, scene, cache)
@@ -303,18 +319,21 @@ def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: 
         unfamiliar = model.novelty.unfamiliar_shape(features)
         widening = {}
         for target in TARGETS:
-            relative = model.novelty.relative_std(target, network_std[target] / values[target], features)
+            relative = model.novelty.relative_std(target, network_std[target] / values[target], features,
+                                                  texture_scale=texture)
             std = relative * values[target]
             widening[target] = std / max(values[f"{target}_std"], 1e-300)
             values[f"{target}_std"] = std
         novelty = {"descriptor_distance": None if standard is None else model.novelty.descriptor_distance(standard),
                    "embedding_distance": model.novelty.embedding_distance(embedding),
                    "views": views, "one_sided": one_sided, "extractor_forced": forced, "widening": widening,
-                   "beyond_calibration": model.novelty.beyond_calibration(features),
+                   "beyond_calibration": model.novelty.beyond_calibration(features, texture),
                    "unfamiliar_shape": unfamiliar, "shape_alarm": model.novelty.shape_alarm,
                    "alarm_widening": dict(model.novelty.alarm_widening) if unfamiliar and model.novelty.alarm_widening
                    else None,
-                   "second_opinion": None if second is None else {"checkpoint": model.second.source, **second}}
+                   "second_opinion": None if second is None else {"checkpoint": model.second.source, **second},
+                   "texture_scale": texture,
+                   "blur_widening": dict(model.novelty.blur_widening) if model.novelty.blurred(texture) else None}
     return Prediction(n_points=len(cloud), descriptors_out_of_range=outside,
                       n_descriptors=0 if descriptors is None else int(descriptors.shape[-1]), novelty=novelty,
                       network_std=network_std, embedding=embedding, **values)

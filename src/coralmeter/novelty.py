@@ -50,6 +50,12 @@ distance tells shape; after another capture it mostly tells the capture, so it s
 Where calibration corals of sources unlike the training set were given, σ of an input with that
 warning is also multiplied by :attr:`Novelty.alarm_widening` (:func:`fit_alarm_widening`): a
 widening for the few colonies the alarm picks out, which leaves every other colony's σ alone.
+
+A photo model's σ also widens for a capture whose photos are blurrier than its training photos
+(``reconstruct.masks.capture_texture_scale`` above :attr:`Novelty.blur_range`'s first value):
+:attr:`Novelty.blur_widening` (:func:`fit_blur_widening`), fitted on held-out colonies photographed
+blurred, multiplies σ as the alarm's widening does. Only the photos tell a blur: the features
+above measure the cloud and the capture's geometry, not how sharp the photos were.
 """
 
 from __future__ import annotations
@@ -89,6 +95,8 @@ SHAPE_ALARM_MIN_CORALS = 20
 """Fewer calibration corals captured like the training scenes than this: no shape alarm."""
 ALARM_WIDENING_MIN_CORALS = 5
 """Fewer calibration corals beyond the shape alarm than this: σ is not widened by the alarm."""
+BLUR_WIDENING_MIN_CORALS = 5
+"""Fewer blurred calibration captures than this: the blur widening is refused."""
 
 
 def _typical_distance(points: np.ndarray) -> float:
@@ -177,6 +185,10 @@ class Novelty:
         second_opinion: the file name of the second model whose disagreement widens σ, looked for
             beside this model's file and then among the shipped weights (None: no second model).
             Its μ must stay what it was at calibration: recalibrate after retraining it.
+        blur_widening: per target, the factor on σ of a capture whose photos are blurred (None: not
+            fitted, σ is not widened for blur).
+        blur_range: (the texture scale above which a capture is blurred, the largest among the blurred
+            calibration captures), in pixels (None with no blur widening).
     """
 
     reference: np.ndarray
@@ -191,6 +203,8 @@ class Novelty:
     shape_alarm: float | None = None
     alarm_widening: dict[str, float] | None = None
     second_opinion: str | None = None
+    blur_widening: dict[str, float] | None = None
+    blur_range: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         self.reference = np.asarray(self.reference, dtype=np.float32)
@@ -230,9 +244,11 @@ class Novelty:
         second = [float((disagreement or {}).get(target, 0.0)) for target in SECOND_FEATURES]
         return np.array([distance, few, sided, float(bool(forced)), unlike, *second])
 
-    def relative_std(self, target: str, network_relative: float, features: np.ndarray, alarm: bool = True) -> float:
+    def relative_std(self, target: str, network_relative: float, features: np.ndarray, alarm: bool = True,
+                     texture_scale: float | None = None) -> float:
         """The widened relative σ (σ / μ) of one target (features capped at :attr:`feature_max`; times
-        :attr:`alarm_widening` for an unfamiliar shape unless ``alarm`` is False)."""
+        :attr:`alarm_widening` for an unfamiliar shape unless ``alarm`` is False, and :attr:`blur_widening` for a
+        capture whose photos' ``texture_scale`` makes it :meth:`blurred`)."""
         weights = _per_feature(self.weights[target])
         capped = _per_feature(features)
         if self.feature_max is not None:
@@ -240,21 +256,29 @@ class Novelty:
         relative = math.sqrt((self.scale[target] * network_relative) ** 2 + float(np.sum((weights * capped) ** 2)))
         if alarm and self.alarm_widening is not None and self.unfamiliar_shape(features):
             relative *= self.alarm_widening[target]
+        if self.blurred(texture_scale):
+            relative *= self.blur_widening[target]
         return float(relative)
+
+    def blurred(self, texture_scale: float | None) -> bool:
+        """Whether a capture whose photos' texture spans ``texture_scale`` pixels gets the blur widening."""
+        return self.blur_widening is not None and texture_scale is not None and texture_scale > self.blur_range[0]
 
     def unfamiliar_shape(self, features: np.ndarray) -> bool:
         """Whether an input captured like the training scenes lies beyond :attr:`shape_alarm` in embedding."""
         return self.shape_alarm is not None and captured_alike(features) and \
             float(_per_feature(features)[FEATURES.index("embedding")]) > self.shape_alarm
 
-    def beyond_calibration(self, features: np.ndarray) -> list[str]:
+    def beyond_calibration(self, features: np.ndarray, texture_scale: float | None = None) -> list[str]:
         """The :data:`FEATURES` of an input that lie past the calibration corals' range while
-        some target's σ widens with them: there σ is a lower bound of what the error may be."""
+        some target's σ widens with them (and ``texture_scale`` when the photos are blurrier than the blurred
+        calibration captures were): there σ is a lower bound of what the error may be."""
+        beyond = ["texture_scale"] if self.blurred(texture_scale) and texture_scale > self.blur_range[1] else []
         if self.feature_max is None:
-            return []
+            return beyond
         used = np.any([_per_feature(w) > 0 for w in self.weights.values()], axis=0)
         ranges = zip(FEATURES, _per_feature(features), _per_feature(self.feature_max), used)
-        return [name for name, value, top, weighs in ranges if weighs and value > top]
+        return [name for name, value, top, weighs in ranges if weighs and value > top] + beyond
 
     def to_dict(self) -> dict[str, Any]:
         return {"version": VERSION, "features": list(FEATURES), "reference": self.reference.tolist(),
@@ -265,7 +289,9 @@ class Novelty:
                 "embedding": None if self.embedding is None else self.embedding.to_dict(),
                 "shape_alarm": self.shape_alarm,
                 "alarm_widening": None if self.alarm_widening is None else dict(self.alarm_widening),
-                "second_opinion": self.second_opinion}
+                "second_opinion": self.second_opinion,
+                "blur_widening": None if self.blur_widening is None else dict(self.blur_widening),
+                "blur_range": None if self.blur_range is None else list(self.blur_range)}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Novelty | None:
@@ -284,7 +310,11 @@ class Novelty:
                    shape_alarm=None if data.get("shape_alarm") is None else float(data["shape_alarm"]),
                    alarm_widening=None if data.get("alarm_widening") is None
                    else {t: float(v) for t, v in data["alarm_widening"].items()},
-                   second_opinion=data.get("second_opinion"))
+                   second_opinion=data.get("second_opinion"),
+                   blur_widening=None if data.get("blur_widening") is None
+                   else {t: float(v) for t, v in data["blur_widening"].items()},
+                   blur_range=None if data.get("blur_range") is None
+                   else (float(data["blur_range"][0]), float(data["blur_range"][1])))
 
 
 def disagreement(mean: dict[str, float], other: dict[str, float]) -> dict[str, float]:
@@ -332,6 +362,31 @@ def fit_alarm_widening(rows: Sequence[CalibrationRow], novelty: Novelty, target:
     return max(1.0, _covering_factor(z, _source_weights([r.source for r in alarmed])))
 
 
+def fit_blur_widening(rows: Sequence[CalibrationRow], novelty: Novelty, blurred_from: float) -> None:
+    """Fit :attr:`Novelty.blur_widening` and :attr:`Novelty.blur_range` into ``novelty``: per target the factor on σ
+    (at least 1) that makes μ ± 1.645σ hold 90 % (source-weighted) of the calibration captures whose photos' texture
+    scale lies above ``blurred_from`` pixels.
+
+    Raises:
+        CoralmeterError: with fewer than :data:`BLUR_WIDENING_MIN_CORALS` such captures.
+    """
+    blurred = [r for r in rows if r.texture_scale is not None and r.texture_scale > blurred_from]
+    if len(blurred) < BLUR_WIDENING_MIN_CORALS:
+        sources = ", ".join(dict.fromkeys(r.source for r in rows)) or "none"
+        raise CoralmeterError(f"fitting the blur widening needs at least {BLUR_WIDENING_MIN_CORALS} captures whose "
+                              f"photos' texture spans more than {blurred_from:g} pixels; {sources} gave {len(blurred)}: "
+                              "give reconstructions of blurred photos (--blurred)")
+    weight = _source_weights([r.source for r in blurred])
+    factors = {}
+    for target in TARGETS:
+        z = np.array([abs(r.mean[target] - r.truth[target]) / r.mean[target]
+                      / novelty.relative_std(target, r.network_std[target] / r.mean[target], r.features)
+                      for r in blurred])
+        factors[target] = max(1.0, _covering_factor(z, weight))
+    novelty.blur_widening = factors
+    novelty.blur_range = (float(blurred_from), max(float(r.texture_scale) for r in blurred))
+
+
 def one_sidedness(positions: np.ndarray, centre: np.ndarray) -> float:
     """Length of the mean horizontal (x, y) unit vector from ``centre`` to the camera ``positions``.
 
@@ -356,6 +411,8 @@ class CalibrationRow:
     network_std: dict[str, float]
     features: np.ndarray
     coral_id: str = ""
+    texture_scale: float | None = None
+    """How many pixels the finest texture of the capture's photos spans (None: not measured, or not photos)."""
 
 
 def _source_weights(sources: Sequence[str]) -> np.ndarray:
@@ -414,7 +471,7 @@ def coverage(rows: Sequence[CalibrationRow], target: str, novelty: Novelty | Non
     inside = []
     for r in rows:
         relative = r.network_std[target] / r.mean[target]
-        std = (novelty.relative_std(target, relative, r.features) if novelty is not None
+        std = (novelty.relative_std(target, relative, r.features, texture_scale=r.texture_scale) if novelty is not None
                else fallback_scale * relative) * r.mean[target]
         inside.append(abs(r.mean[target] - r.truth[target]) <= Z_90 * std)
     return float(np.mean(inside)) if inside else float("nan")

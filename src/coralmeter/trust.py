@@ -29,12 +29,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from coralmeter.errors import CoralmeterError, MissingExtraError
+from coralmeter.errors import CoralmeterError
 from coralmeter.extract.base import PointCloud
 from coralmeter.inference import Prediction
 from coralmeter.novelty import WIDENED_WARNING
 from coralmeter.io.scene import Scene
-from coralmeter.reconstruct.pipeline import COLONY_PIXELS, RECONSTRUCT_KEY, TRAINED_SPAN, colony_span
+from coralmeter.reconstruct.pipeline import COLONY_PIXELS, RECONSTRUCT_KEY, TRAINED_SPAN, colony_span, photo_texture_scale
 from coralmeter.recipe import InputRecipe, capture_kind
 
 MIN_VIEWS = 3
@@ -149,21 +149,17 @@ def _photo_span(scene: Scene, span: float) -> list[WarningEntry]:
 def _photo_blur(scene: Scene) -> list[WarningEntry]:
     """``capture_differs`` when a scene of the photo path was reconstructed from photos blurrier than any of the
     photo model's training photos (``reconstruct.masks.capture_texture_scale``)."""
-    if RECONSTRUCT_KEY not in scene.meta or any(frame.image_path is None for frame in scene.frames):
-        return []
-    from coralmeter.reconstruct.masks import AGREEMENT_BLURRED_SCALE, capture_texture_scale
+    from coralmeter.reconstruct.masks import AGREEMENT_BLURRED_SCALE
 
-    try:
-        blur = capture_texture_scale([frame.load_image() for frame in scene.frames])
-    except MissingExtraError:
-        return []
-    if blur <= AGREEMENT_BLURRED_SCALE:
+    blur = photo_texture_scale(scene)
+    if blur is None or blur <= AGREEMENT_BLURRED_SCALE:
         return []
     low, high = TRAINED_TEXTURE_SCALE
     return [warning("capture_differs", f"the photos are blurred: their finest texture spans {blur:.2f} pixels, against "
                                        f"{low:.2f}-{high:.2f} in the photo model's training photos, and the model reads "
                                        f"blurred colonies smaller ({BLURRED_VOLUME_SHIFT:+.0%} in volume at a 1.2-pixel "
-                                       "blur); photograph the colony in focus, with a faster shutter")]
+                                       "blur; a calibrated photo model widens σ for it); photograph the colony in "
+                                       "focus, with a faster shutter")]
 
 
 def _unregistered(scene: Scene) -> list[WarningEntry]:
@@ -217,9 +213,10 @@ def novelty_warnings(prediction: Prediction) -> list[WarningEntry]:
         found.append(warning("beyond_calibration",
                              f"the input lies beyond the calibration corals in {', '.join(beyond)}: σ widens only as "
                              "far as they reach, so the interval may be too narrow; check the colony another way"))
-    # the alarm's own widening is told by unfamiliar_shape; this warning tells the rest
-    alarm = novelty.get("alarm_widening") or {}
-    widening = {target: factor / alarm.get(target, 1.0) for target, factor in novelty["widening"].items()}
+    # the alarm's own widening is told by unfamiliar_shape, the blur's by capture_differs; this warning tells the rest
+    alarm, blur = novelty.get("alarm_widening") or {}, novelty.get("blur_widening") or {}
+    widening = {target: factor / alarm.get(target, 1.0) / blur.get(target, 1.0)
+                for target, factor in novelty["widening"].items()}
     if max(widening.values()) <= WIDENED_WARNING:
         return found
     distance, seen = novelty.get("descriptor_distance"), novelty.get("embedding_distance")

@@ -5,6 +5,9 @@ training set" means; calibration sets held out from training — the validation 
 captures or sources unlike it (fewer views, other layouts, other generators) — fix how much σ
 must grow with the distance from it (:mod:`coralmeter.novelty`). The result is a copy of the
 model file with the widening in its record; ``predict`` and ``evaluate`` then apply it.
+
+A photo model's σ can also be widened for blurred photos (``blurred``: reconstructions of
+held-out colonies photographed out of focus), on its own, keeping the rest of its calibration.
 """
 
 from __future__ import annotations
@@ -18,13 +21,13 @@ import numpy as np
 from coralmeter.errors import CoralmeterError
 from coralmeter.extract.base import PointCloud
 from coralmeter.inference import (LoadedModel, capture_geometry, export_weights, load_model, predict_cloud,
-                                  second_answer, second_opinion_path, standardised_descriptors)
+                                  scene_texture_scale, second_answer, second_opinion_path, standardised_descriptors)
 from coralmeter.inputs import TARGETS
 from coralmeter.io.dataset import Dataset
 from coralmeter.io.scene import load_scene
 from coralmeter.models.descriptors import DescriptorCache, model_descriptors
 from coralmeter.novelty import (K_NEIGHBOURS, CalibrationRow, EmbeddingReference, Novelty, coverage, disagreement,
-                                fit_alarm_widening, fit_shape_alarm, fit_widening)
+                                fit_alarm_widening, fit_blur_widening, fit_shape_alarm, fit_widening)
 
 log = logging.getLogger(__name__)
 
@@ -86,9 +89,9 @@ def split_fit_entry(entry: str | Path) -> tuple[Path, str | None]:
 
 def calibration_rows(model: LoadedModel, novelty: Novelty, dataset_root: str | Path, split: str = "all",
                      source: str | None = None, progress: bool = False,
-                     extractor: str | None = None) -> list[CalibrationRow]:
+                     extractor: str | None = None, texture: bool = False) -> list[CalibrationRow]:
     """Each coral's truth, μ, network σ and novelty features (``extractor``: another extractor's
-    clouds, as ``predict --force`` would measure them)."""
+    clouds, as ``predict --force`` would measure them; ``texture``: also how blurred each scene's photos are)."""
     from tqdm.auto import tqdm
 
     forced = extractor is not None and extractor != model.recipe.extractor
@@ -107,7 +110,7 @@ def calibration_rows(model: LoadedModel, novelty: Novelty, dataset_root: str | P
                                                              forced=forced, embedding=prediction.embedding,
                                                              disagreement=None if second is None
                                                              else disagreement(mean, second)),
-                                   coral_id=record.id))
+                                   coral_id=record.id, texture_scale=scene_texture_scale(scene) if texture else None))
     if not rows:
         raise CoralmeterError(f"no {split} corals of {dataset_root} have {extractor} clouds: "
                               "run 'coralmeter extract' for them first")
@@ -150,15 +153,16 @@ def fit_novelty(novelty: Novelty, rows: Sequence[CalibrationRow], before: dict[s
     return report
 
 
-def calibrate(checkpoint: str | Path | None, reference: str | Path, fit: Sequence[str | Path], out: str | Path,
+def calibrate(checkpoint: str | Path | None, reference: str | Path | None, fit: Sequence[str | Path], out: str | Path,
               reference_split: str = "train", fit_split: str = "all", progress: bool = True,
               keep_widening: bool = False, unlike: Sequence[str | Path] = (),
-              second_opinion: str | Path | None = None) -> dict[str, Any]:
+              second_opinion: str | Path | None = None, blurred: Sequence[str | Path] = ()) -> dict[str, Any]:
     """Fit the σ widening of a model and write the widened model to ``out``.
 
     Args:
         checkpoint: the model (default: the shipped one).
-        reference: a dataset of the model's training corals, extracted as trained.
+        reference: a dataset of the model's training corals, extracted as trained (None, with no
+            ``fit``: only the blur widening is fitted, on ``blurred``).
         fit: calibration datasets held out from training (each one source); ``DIR@EXTRACTOR``
             reads that extractor's clouds, forced on the model (what ``predict --force`` does).
         out: the model file to write (``.pt``).
@@ -175,6 +179,12 @@ def calibrate(checkpoint: str | Path | None, reference: str | Path, fit: Sequenc
             photo model): how far its answer for each calibration coral lies from the model's is two more
             features of the widening (``second_volume``, ``second_area``). ``predict`` then runs it too; it
             must stay beside ``out`` or among the shipped weights, under its name.
+        blurred: a photo model's calibration datasets of colonies held out from training whose photos
+            were blurred (``reconstruct-dataset``'s reconstructions of them): their captures whose photos'
+            texture spans more than ``reconstruct.masks.AGREEMENT_BLURRED_SCALE`` pixels fit the factor on σ
+            of a blurred capture (:func:`coralmeter.novelty.fit_blur_widening`); they fit nothing else. With
+            no ``reference`` and ``fit``, the model's calibration is kept and only this is fitted (a
+            recalibration without ``blurred`` drops it, unless ``keep_widening``).
 
     Returns:
         Per calibration source: corals, and per target the 90 % coverage before and after, MAPE
@@ -183,9 +193,15 @@ def calibrate(checkpoint: str | Path | None, reference: str | Path, fit: Sequenc
     out = Path(out)
     if out.suffix != ".pt":
         raise CoralmeterError(f"--out {out}: give a .pt file name for the calibrated model")
+    if reference is None and not fit and blurred:
+        return calibrate_blur(checkpoint, blurred, out, split=fit_split, progress=progress)
     if not fit:
         raise CoralmeterError("give at least one calibration dataset (--fit DIR ...), held out from training")
+    if reference is None:
+        raise CoralmeterError("give the dataset of the model's training corals (--reference DIR) beside --fit")
     model = load_model(checkpoint)
+    if blurred:
+        _check_blur_model(model)
     if keep_widening and model.novelty is None:
         raise CoralmeterError(f"{model.source} has no σ widening to keep: calibrate it without --keep-widening")
     if keep_widening and second_opinion is not None:
@@ -221,9 +237,65 @@ def calibrate(checkpoint: str | Path | None, reference: str | Path, fit: Sequenc
         novelty.fitted_on = {**novelty.fitted_on, "embedding_reference": described, "shape_alarm_sources": report}
     else:
         novelty.fitted_on = {"reference": described, "sources": report}
+    if blurred:
+        report.update(_fit_blur(model, novelty, blurred, fit_split, progress))
     model.novelty = novelty
     if not keep_widening:
         model.calibration = dict(novelty.scale)
     model.calibrated = True
     export_weights(model, out)
+    return report
+
+
+def calibrate_blur(checkpoint: str | Path | None, blurred: Sequence[str | Path], out: str | Path, split: str = "all",
+                   progress: bool = True) -> dict[str, Any]:
+    """Fit only a photo model's blur widening on ``blurred`` (as :func:`calibrate`'s) and write the model to ``out``,
+    the rest of its calibration as it was.
+
+    Returns:
+        Per blurred source: its blurred captures, and per target the 90 % coverage before and after and MAPE.
+    """
+    model = load_model(checkpoint)
+    _check_blur_model(model)
+    if model.novelty is None:
+        raise CoralmeterError(f"{model.source} has no σ widening to add the blur's to: calibrate it with --reference "
+                              "and --fit first")
+    report = _fit_blur(model, model.novelty, blurred, split, progress)
+    model.calibrated = True
+    export_weights(model, Path(out))
+    return report
+
+
+def _check_blur_model(model: LoadedModel) -> None:
+    if model.recipe.capture != "photos":
+        raise CoralmeterError(f"--blurred: {model.source} reads {model.recipe.capture} scenes, not photos; only a "
+                              "photo model's σ widens for blurred photos")
+
+
+def _fit_blur(model: LoadedModel, novelty: Novelty, blurred: Sequence[str | Path], split: str,
+              progress: bool) -> dict[str, Any]:
+    """Fit ``novelty``'s blur widening on the blurred datasets; their coverage before and after."""
+    from coralmeter.reconstruct.masks import AGREEMENT_BLURRED_SCALE
+
+    rows: list[CalibrationRow] = []
+    for entry in blurred:
+        root, extractor = split_fit_entry(entry)
+        rows += calibration_rows(model, novelty, root, split, progress=progress, extractor=extractor, texture=True)
+    fit_blur_widening(rows, novelty, AGREEMENT_BLURRED_SCALE)
+    novelty.fitted_on = {**novelty.fitted_on, "blur_sources": {
+        source: sum(novelty.blurred(r.texture_scale) for r in rows if r.source == source)
+        for source in dict.fromkeys(r.source for r in rows)}}
+    report: dict[str, Any] = {}
+    for source in dict.fromkeys(r.source for r in rows):
+        part = [r for r in rows if r.source == source and novelty.blurred(r.texture_scale)]
+        if not part:
+            continue
+        unblurred = [CalibrationRow(**{**vars(r), "texture_scale": None}) for r in part]
+        report[f"{source} (blurred)"] = {"n": len(part), "unfamiliar_shape": float(np.mean([
+            novelty.unfamiliar_shape(r.features) for r in part])), **{
+            target: {"coverage_before": coverage(unblurred, target, novelty),
+                     "coverage_after": coverage(part, target, novelty),
+                     "mape": 100 * float(np.mean([abs(r.mean[target] - r.truth[target]) / r.truth[target] for r in part])),
+                     "mean_features": np.stack([r.features for r in part]).mean(axis=0).round(4).tolist()}
+            for target in TARGETS}}
     return report

@@ -23,7 +23,7 @@ from PIL import Image
 
 from coralmeter.errors import CoralmeterError
 from coralmeter.io.atomic import atomic_dir
-from coralmeter.io.scene import Camera, load_scene, save_npy, save_png, write_transforms
+from coralmeter.io.scene import Camera, Scene, load_scene, save_npy, save_png, write_transforms
 from coralmeter.reconstruct.sfm import (
     Intrinsics, SfmOptions, SfmResult, align_to_scene, read_colmap_model, run_sfm,
 )
@@ -356,6 +356,20 @@ def colony_span(masks: list[np.ndarray]) -> float:
         if len(rows):
             spans.append(max(rows[-1] - rows[0], columns[-1] - columns[0]) + 1)
     return float(np.median(spans)) if spans else 0.0
+
+
+def photo_texture_scale(scene: Scene) -> float | None:
+    """How blurred the photos of a scene that ``reconstruct`` made are (``masks.capture_texture_scale`` of its
+    images); None for a scene of another kind, one whose images are not all there, or without OpenCV."""
+    from coralmeter.errors import MissingExtraError
+    from coralmeter.reconstruct.masks import capture_texture_scale
+
+    if RECONSTRUCT_KEY not in scene.meta or any(frame.image_path is None for frame in scene.frames):
+        return None
+    try:
+        return capture_texture_scale([frame.load_image() for frame in scene.frames])
+    except MissingExtraError:
+        return None
 
 
 def _rescaled_size(options: ReconstructOptions, span: float, size: int, largest: int) -> int | None:
