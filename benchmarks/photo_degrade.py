@@ -18,8 +18,9 @@ scenes hold the same cameras and the same colour images spoilt by ``--variant``:
 
 ``--masks REC …`` instead compares the masks of reconstructed datasets (``reconstruct-dataset``'s
 output of such a dataset) with the true masks of the renders they were photographed from, per
-growth form: mean IoU, and the holes inside the colony per photo (pieces of background that do
-not reach the photo's border), which the silhouette descriptors read as thin parts.
+growth form: mean IoU, the holes inside the colony per photo (pieces of background that do
+not reach the photo's border), which the silhouette descriptors read as thin parts, and the masks'
+area against the true masks' (below 1: the masks fall short of the colony's edge).
 
 ``--texture DATASET …`` prints how many pixels the finest texture of each capture's photos spans
 (``coralmeter.reconstruct.masks.capture_texture_scale``, the median over a capture's photos that
@@ -142,13 +143,14 @@ def interior_holes(mask: np.ndarray) -> int:
 
 
 def compare_masks(reconstructed: list[Path]) -> None:
-    """Print mean mask IoU and interior holes per photo, per growth form, of each reconstructed dataset."""
-    print("| dataset | form | photos | mask IoU | holes a photo (true masks') |")
-    print("|---|---|---|---|---|")
+    """Print mean mask IoU, interior holes per photo and the masks' area against the true masks' (the mean of
+    their ratio), per growth form, of each reconstructed dataset."""
+    print("| dataset | form | photos | mask IoU | holes a photo (true masks') | area / true area |")
+    print("|---|---|---|---|---|---|")
     for root in reconstructed:
         dataset = Dataset(root).require()
         source = Dataset(json.loads((dataset.root / "dataset.json").read_text())["photos_of"]).require()
-        by_form: dict[str, list[tuple[float, int, int]]] = defaultdict(list)
+        by_form: dict[str, list[tuple[float, int, int, float]]] = defaultdict(list)
         for record in dataset.records():
             found = json.loads((dataset.scene_dir(record.id) / "transforms.json").read_text())
             truth = json.loads((source.scene_dir(record.id) / "transforms.json").read_text())
@@ -160,11 +162,12 @@ def compare_masks(reconstructed: list[Path]) -> None:
                     true = np.asarray(Image.fromarray(true).resize(mask.shape[::-1], Image.NEAREST))
                 union = np.count_nonzero(mask | true)
                 by_form[record.morphology].append((np.count_nonzero(mask & true) / union if union else 1.0,
-                                                   interior_holes(mask), interior_holes(true)))
+                                                   interior_holes(mask), interior_holes(true),
+                                                   np.count_nonzero(mask) / max(np.count_nonzero(true), 1)))
         for form in sorted(by_form) + ["all"]:
             rows = np.array(by_form[form] if form != "all" else sum(by_form.values(), []))
             print(f"| {root.name} | {form} | {len(rows)} | {rows[:, 0].mean():.3f} | {rows[:, 1].mean():.1f} "
-                  f"({rows[:, 2].mean():.1f}) |")
+                  f"({rows[:, 2].mean():.1f}) | {rows[:, 3].mean():.3f} |")
 
 
 def texture_scales(datasets: list[Path]) -> None:

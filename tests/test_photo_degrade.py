@@ -124,4 +124,5 @@ def test_masks_mode_compares_reconstructed_masks_with_the_true_ones(tmp_path):
     done = _run("--masks", rec.root)
     assert done.returncode == 0, done.stderr
     row = [line for line in done.stdout.splitlines() if line.startswith("| rec | all |")][0]
-    assert row.split("|")[3:6] == [" 2 ", f" {(1 - 9 / (32 * 48) / 2):.3f} ", " 0.5 (0.0) "]
+    assert row.split("|")[3:7] == [" 2 ", f" {(1 - 9 / (32 * 48) / 2):.3f} ", " 0.5 (0.0) ",
+                                   f" {(1 - 9 / (32 * 48) / 2):.3f} "]
