@@ -86,7 +86,11 @@ def seabed_view(camera: Camera, texture: np.ndarray, ground_z: float, extent: fl
     return seen * (1 - fade) + water * fade
 
 
-def sfm_points(frames, ground_z: float, extent: float, rng: np.random.Generator, colony: int = 4000,
+COLONY_POINTS = 4000
+"""Sparse points made up on the colony (and as many on the seabed)."""
+
+
+def sfm_points(frames, ground_z: float, extent: float, rng: np.random.Generator, colony: int = COLONY_POINTS,
                ground: int = 4000, noise: float = 0.003, roughness: float = 0.005) -> np.ndarray:
     """Sparse points as structure from motion gives them: on the colony (from true depth) and on a rough seabed.
 
@@ -113,8 +117,9 @@ class Capture:
         images, truths, cameras: per view, the render on black, its true mask and its camera.
         ground_z: height of the seabed (the colony's lowest point).
         extent: half side of the seabed square, scene units.
-        points: sparse "SfM" points, (N, 3).
+        points: sparse "SfM" points, (N, 3): the colony's first, then the seabed's.
         texture: the seabed's texture, (S, S, 3) float32.
+        colony_count: how many of ``points`` lie on the colony.
     """
 
     images: list[np.ndarray]
@@ -124,6 +129,11 @@ class Capture:
     extent: float
     points: np.ndarray
     texture: np.ndarray
+    colony_count: int = 0
+
+    def points_on(self, backdrop: str) -> np.ndarray:
+        """The sparse points of a capture on ``backdrop``: a plain one gives structure from motion nothing to match."""
+        return self.points[:self.colony_count] if backdrop in PLAIN else self.points
 
 
 def capture(frames, rng: np.random.Generator) -> Capture:
@@ -133,7 +143,8 @@ def capture(frames, rng: np.random.Generator) -> Capture:
     extent = 3.0 * float(np.linalg.norm(surface - surface.mean(axis=0), axis=1).max())
     return Capture(images=[frame.load_image() for frame in frames], truths=[frame.load_mask() for frame in frames],
                    cameras=[frame.camera for frame in frames], ground_z=ground_z, extent=extent,
-                   points=sfm_points(frames, ground_z, extent, rng), texture=seabed_texture(rng))
+                   points=sfm_points(frames, ground_z, extent, rng), texture=seabed_texture(rng),
+                   colony_count=min(COLONY_POINTS, len(surface)))
 
 
 def composite(views: Capture, backdrop: str, rng: np.random.Generator) -> list[np.ndarray]:
@@ -157,7 +168,7 @@ def benchmark_scene(root: Path, views: int | None, seed: int) -> tuple[dict[str,
     scene = capture(frames, rng)
     scores, methods = {}, {}
     for backdrop in BACKDROPS:
-        masks, report = auto_masks(composite(scene, backdrop, rng), scene.cameras, scene.points)
+        masks, report = auto_masks(composite(scene, backdrop, rng), scene.cameras, scene.points_on(backdrop))
         scores[backdrop] = [iou(mask, truth) for mask, truth in zip(masks, scene.truths)]
         methods[backdrop] = {method: report["method"].count(method) for method in set(report["method"])}
     return scores, methods

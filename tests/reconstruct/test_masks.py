@@ -211,12 +211,14 @@ def test_grabcut_mask_without_seeds_is_empty(seabed):
 def test_auto_masks_picks_the_method_per_photo_and_reports(scene, seabed):
     plain = composite(scene, "grey", np.random.default_rng(8))
     photos = [plain[0], seabed[1], plain[2], seabed[3]]
-    found, report = auto_masks(photos, scene.cameras[:4], scene.points)
+    found, report = auto_masks(photos, scene.cameras[:4], scene.points_on("grey"))
     assert report["method"] == ["backdrop", "grabcut", "backdrop", "grabcut"]
     assert [round(area, 6) for area in report["area_fraction"]] == [round(float(m.mean()), 6) for m in found]
     assert report["colony_points"] > 0 and report["suspicious"] == [] and report["backdrop_rejected"] == []
     assert report["ground_agreement_photos"] == 0  # eight views are too far apart to compare
-    assert min(iou(mask, truth) for mask, truth in zip(found, scene.truths)) >= 0.85
+    scores = [iou(mask, truth) for mask, truth in zip(found, scene.truths)]
+    # the seabed's photos have no points on the seabed to seed its background (only the border)
+    assert min(scores[0], scores[2]) >= 0.85 and min(scores[1], scores[3]) >= 0.8
 
 
 def test_auto_masks_flag_suspicious_masks(scene):
@@ -236,10 +238,26 @@ def test_auto_masks_reject_a_backdrop_mask_the_points_contradict(scene):
     box = (slice(40, 200), slice(5, columns[0] - 10) if left else slice(columns[-1] + 10, truth.shape[1] - 5))
     photo[box] = (170, 150, 120)
     assert iou(backdrop_mask(photo)[0], truth) < 0.7
-    found, report = auto_masks(photos, scene.cameras, scene.points)
+    found, report = auto_masks(photos, scene.cameras, scene.points_on("black"))
     assert report["method"] == ["grabcut"] + ["backdrop"] * (len(photos) - 1)
     assert [entry["photo"] for entry in report["backdrop_rejected"]] == [0]
     assert iou(found[0], truth) >= 0.85
+
+
+def test_auto_masks_reject_a_backdrop_with_a_floors_points_on_it(scene):
+    """Sparse points on the backdrop away from the colony say it is a floor, however plain its colour: a floor under
+    sensor noise passes the colour test, and its mask takes in the floor round the colony."""
+    photos = composite(scene, "grey", np.random.default_rng(11))
+    _, plain = auto_masks(photos, scene.cameras, scene.points_on("grey"))
+    assert plain["method"] == ["backdrop"] * len(photos) and plain["backdrop_rejected"] == []
+    found, report = auto_masks(photos, scene.cameras, scene.points)  # the seabed's points too
+    assert report["method"] == ["grabcut"] * len(photos)
+    assert all("sparse points of a textured floor" in entry["reason"] for entry in report["backdrop_rejected"])
+    # points off the colony at its foot or behind it are not a floor
+    near = scene.points[scene.colony_count:]
+    near = near[np.linalg.norm(near[:, :2] - scene.points[:scene.colony_count, :2].mean(axis=0), axis=1) < 0.3]
+    _, close = auto_masks(photos, scene.cameras, np.concatenate([scene.points_on("grey"), near]))
+    assert close["method"] == ["backdrop"] * len(photos)
 
 
 def test_auto_masks_need_points_for_a_natural_background(scene, seabed):

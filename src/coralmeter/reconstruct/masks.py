@@ -57,6 +57,13 @@ FOOT_RADIUS = 4.0
 """Ground points closer than this to a colony point, in ground tolerances, are the colony's foot: GrabCut decides."""
 CONTRADICTED_SHARE = 0.25
 """A backdrop mask with more than this share of its area far from every colony point is rejected."""
+FLOOR_SEEDS = 20
+"""A backdrop mask with at least this many sparse points off the colony on its backdrop, farther from the mask
+than :data:`FLOOR_DISTANCE`, is rejected: a plain backdrop gives structure from motion nothing to match, so they lie
+on a textured floor, which smooth sand at the photo's border, or sensor noise, let pass the backdrop's colour test."""
+FLOOR_DISTANCE = 0.1
+"""Share of the colony's span in the photo beyond its mask where points off the colony count as floor (nearer, they
+may be the colony's own base, or lie behind it)."""
 FRAME_MARGIN = 1.25
 """Colony points lie within this multiple of the radius the cameras frame around where they look."""
 GRABCUT_MAX_SIDE = 1024
@@ -431,7 +438,8 @@ def auto_masks(images: list[np.ndarray], cameras: list[Camera] | None = None,
 
     With cameras and points, a backdrop mask is also checked against the colony points
     projected into its photo: one that misses most of them, or spreads far from all of them (a
-    natural background smooth enough at the border to pass for plain), is replaced by GrabCut's.
+    natural background smooth enough at the border to pass for plain), or whose backdrop holds
+    sparse points of a floor (:data:`FLOOR_SEEDS`), is replaced by GrabCut's.
 
     Args:
         images: the photos, RGB (or grey) uint8.
@@ -466,7 +474,7 @@ def auto_masks(images: list[np.ndarray], cameras: list[Camera] | None = None,
         plain = backdrop_mask(image)
         projected = seeds.project(cameras[index]) if seeds is not None else None
         if plain is not None and projected is not None:
-            reason = _contradiction(plain[0], projected[0])
+            reason = _contradiction(plain[0], projected[0]) or _floor_on_backdrop(plain[0], projected[1])
             if reason is not None:
                 logger.info("photo %d: the backdrop mask %s: GrabCut instead", index, reason)
                 rejected.append({"photo": index, "reason": reason})
@@ -797,6 +805,26 @@ def _contradiction(mask: np.ndarray, colony_uv: np.ndarray) -> str | None:
     share = float((to_seed[mask] > far).mean())
     if share > CONTRADICTED_SHARE:
         return f"lies {100 * share:.0f} % far from every colony point"
+    return None
+
+
+def _floor_on_backdrop(mask: np.ndarray, background_uv: np.ndarray) -> str | None:
+    """Why the points off the colony projected into a photo say its backdrop is a textured floor, or None.
+
+    Shape:
+        mask: (H, W) bool; background_uv: (N, 2) (u, v).
+    """
+    height, width = mask.shape
+    seeds = _pixels(background_uv, 1.0, height, width)
+    if len(seeds) < FLOOR_SEEDS or not mask.any():
+        return None
+    rows, columns = np.nonzero(mask.any(axis=1))[0], np.nonzero(mask.any(axis=0))[0]
+    span = max(rows[-1] - rows[0], columns[-1] - columns[0]) + 1
+    cv2 = _cv2()
+    distance = cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, 3)
+    far = int(np.count_nonzero(distance[seeds[:, 1], seeds[:, 0]] > FLOOR_DISTANCE * span))
+    if far >= FLOOR_SEEDS:
+        return f"has {far} sparse points of a textured floor on its backdrop"
     return None
 
 
