@@ -338,6 +338,9 @@ def test_the_shipped_photo_model_carries_a_shape_alarm_of_its_own():
     # widened where the alarm is raised, as far as Infinigen colonies given as photos beyond it needed (0.24.0)
     assert photos.novelty.alarm_widening["volume"] > 1.0 and photos.novelty.alarm_widening["surface_area"] > 1.0
     assert photos.novelty.second_opinion is None and photos.second is None
+    # σ of volume widened for blurred photos, fitted on 28 fresh colonies photographed blurred (0.27.0)
+    assert photos.novelty.blur_widening["volume"] > 1.2 and photos.novelty.blur_widening["surface_area"] == 1.0
+    assert photos.novelty.blur_range[0] == 0.9 and photos.novelty.blur_range[1] > 1.3
 
 
 def _alarmed_novelty() -> Novelty:
