@@ -534,22 +534,12 @@ def test_calibrate_with_blurred_photos_alone_keeps_the_rest_of_the_calibration(t
 
 
 def test_predict_widens_sigma_for_a_scene_of_blurred_photos_and_leaves_mu(tmp_path):
-    import shutil
-
-    import cv2
-    from PIL import Image
-
+    pytest.importorskip("cv2")
+    from captures import sharp_and_blurred_reef
     from coralmeter.io.scene import load_scene
     from coralmeter.reconstruct.pipeline import RECONSTRUCT_KEY, photo_texture_scale
-    from coralmeter.render import RenderConfig, render_scene
-    from shapes import lobed_blob
 
-    lobed_blob(4).export(tmp_path / "blob.ply")
-    render_scene(tmp_path / "blob.ply", tmp_path / "sharp", RenderConfig(width=160, height=120, views=6, texture=1.0,
-                                                                         background="reef"), seed=2)
-    shutil.copytree(tmp_path / "sharp", tmp_path / "blurred")
-    for image in (tmp_path / "blurred" / "images").iterdir():
-        Image.fromarray(cv2.GaussianBlur(np.asarray(Image.open(image).convert("RGB")), (0, 0), 2.0)).save(image)
+    sharp_and_blurred_reef(tmp_path)
     sharp, blurred = (dataclasses.replace(load_scene(tmp_path / name), meta={RECONSTRUCT_KEY: {}})
                       for name in ("sharp", "blurred"))
     sharp_scale, blurred_scale = photo_texture_scale(sharp), photo_texture_scale(blurred)

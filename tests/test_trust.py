@@ -17,6 +17,7 @@ from coralmeter import trust
 from coralmeter.reconstruct.pipeline import RECONSTRUCT_KEY, colony_span
 from coralmeter.render import RenderConfig, render_scene
 from coralmeter.trust import capture_warnings, cloud_warnings, descriptor_warnings, novelty_warnings, result_warnings
+from captures import sharp_and_blurred_reef
 from shapes import lobed_blob
 
 RECIPE = InputRecipe(render={"views": 12, "width": 64})
@@ -130,12 +131,7 @@ def test_a_photo_scene_of_blurred_photos_is_capture_differs(tmp_path, monkeypatc
 
     from coralmeter.reconstruct import masks
 
-    lobed_blob(4).export(tmp_path / "blob.ply")
-    render_scene(tmp_path / "blob.ply", tmp_path / "sharp", RenderConfig(width=160, height=120, views=6, texture=1.0,
-                                                                         background="reef"), seed=2)
-    shutil.copytree(tmp_path / "sharp", tmp_path / "blurred")
-    for image in (tmp_path / "blurred" / "images").iterdir():
-        Image.fromarray(cv2.GaussianBlur(np.asarray(Image.open(image).convert("RGB")), (0, 0), 2.0)).save(image)
+    sharp_and_blurred_reef(tmp_path)
 
     def scale_and_warnings(name):
         scene = load_scene(tmp_path / name)
