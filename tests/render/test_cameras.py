@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -76,6 +78,20 @@ def test_bounding_sphere_is_in_frame_for_every_view(layout):
     assert len(fovs) == len(cameras)
 
 
+def test_a_close_up_frames_the_shrunk_sphere_and_overflows_the_whole():
+    config = RenderConfig(width=80, height=60, views=12, margin=0.6)
+    rng = np.random.default_rng(5)
+    directions = rng.normal(size=(5000, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    for camera in make_cameras(config, CENTRE, RADIUS, np.random.default_rng(4)):
+        assert np.linalg.norm(camera.position - CENTRE) > RADIUS
+        pixels, depth = camera.project(CENTRE + 0.6 * RADIUS * directions)
+        assert (depth > 0).all()
+        assert ((pixels >= 0) & (pixels <= [camera.width, camera.height])).all()
+        pixels, depth = camera.project(CENTRE + RADIUS * directions)
+        assert ((pixels < 0) | (pixels > [camera.width, camera.height])).any()
+
+
 def test_fov_per_coral_is_shared_by_all_views():
     config = RenderConfig(width=64, height=48, views=6, fov_per="coral")
     cameras = make_cameras(config, CENTRE, RADIUS, np.random.default_rng(6))
@@ -122,9 +138,11 @@ def test_bounding_sphere_contains_vertices():
     ({"depth_backend": "zbuffer"}, "unknown depth backend 'zbuffer'"),
     ({"fov_range_deg": (40.0, 22.0)}, "fov_range_deg must satisfy"),
     ({"aim_jitter": 0.6, "translation": 0.6}, "aim_jitter + translation must be below 1"),
+    ({"margin": 0.4}, "margin must be at least 0.5 (below 1 the colony overflows the frame), got 0.4"),
+    ({"margin": 0.6, "fov_range_deg": (22.0, 90.0)}, "margin 0.6 with a field of view up to 90.0° puts the camera inside"),
 ])
 def test_bad_settings_raise_one_line_errors(settings, message):
-    with pytest.raises(CoralmeterError, match=message.replace("+", r"\+").replace("(", r"\(")) as error:
+    with pytest.raises(CoralmeterError, match=re.escape(message)) as error:
         make_cameras(RenderConfig(**settings), CENTRE, RADIUS, np.random.default_rng(0))
     assert "\n" not in str(error.value)
 

@@ -11,6 +11,9 @@ from coralmeter.errors import CoralmeterError
 DEPTH_BACKENDS: tuple[str, ...] = ("raycast", "vtk")
 """Ways to compute masks and depth: exact ray casting (Embree) or VTK's z-buffer."""
 
+MIN_MARGIN = 0.5
+"""The closest capture: half the bounding sphere's radius fills the frame's narrower half."""
+
 FOV_MODES: tuple[str, ...] = ("view", "coral")
 """Whether the field of view is drawn once per view or once per coral."""
 
@@ -45,7 +48,7 @@ class RenderConfig:
     translation: float = 0.05
     """Largest sideways camera translation (shifts the coral in the frame), fraction of the bounding radius."""
     margin: float = 1.05
-    """The camera distance makes the bounding sphere, enlarged by this factor, fit the frame."""
+    """The camera distance makes the bounding sphere, enlarged by this factor, fit the frame (below 1: a close-up, the colony overflowing the frame)."""
     lights: int = 32
     """Number of scene lights, evenly spread in azimuth."""
     light_elevation_range_deg: tuple[float, float] = (10.0, 80.0)
@@ -105,8 +108,19 @@ class RenderConfig:
             low, high = getattr(self, name)
             if not -90.0 <= low <= high <= 90.0:
                 raise CoralmeterError(f"{name} must satisfy -90 <= low <= high <= 90, got {low}, {high}")
-        if self.aim_jitter < 0 or self.translation < 0 or self.margin < 1.0:
-            raise CoralmeterError("aim_jitter and translation must be >= 0 and margin >= 1")
+        if self.aim_jitter < 0 or self.translation < 0:
+            raise CoralmeterError("aim_jitter and translation must be >= 0")
+        if not self.margin >= MIN_MARGIN:
+            raise CoralmeterError(f"margin must be at least {MIN_MARGIN} (below 1 the colony overflows the frame), got {self.margin}")
+        widest = self.fov_range_deg[1]
+        half_vertical = math.radians(widest) / 2.0
+        half_fov = min(half_vertical, math.atan(math.tan(half_vertical) * self.width / self.height))
+        if self.margin <= math.sin(half_fov):
+            # The fitting distance, margin × radius / sin(half fov), would put the camera inside the sphere.
+            raise CoralmeterError(
+                f"margin {self.margin} with a field of view up to {widest}° puts the camera inside the colony's "
+                f"bounding sphere: raise margin above {math.sin(half_fov):.3f} or narrow fov_range_deg"
+            )
         if self.lights < 1 and not self.no_rgb:
             raise CoralmeterError(f"lights must be at least 1, got {self.lights}")
         if self.aim_jitter + self.translation >= 1.0:

@@ -144,7 +144,8 @@ def checked(config: RenderConfig) -> RenderConfig:
 
 
 def make_cameras(config: RenderConfig, centre: np.ndarray, radius: float, rng: np.random.Generator) -> list[Camera]:
-    """Cameras of ``config.layout`` around a bounding sphere, each with the whole sphere in frame.
+    """Cameras of ``config.layout`` around a bounding sphere, each with the whole sphere in frame
+    (for ``config.margin`` >= 1; below it, a close-up, only the sphere shrunk by the margin).
 
     For each view: a field of view is drawn, the aim point is jittered and the camera
     translated sideways (both perpendicular to the viewing direction), then the distance
