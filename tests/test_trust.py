@@ -67,6 +67,41 @@ def test_empty_and_full_masks_are_named(scene_dir, tmp_path):
     assert capture_warnings(load_scene(copy), RECIPE, needs_masks=False) == []
 
 
+def test_a_colony_the_frame_cuts_in_many_views_is_colony_cut(scene_dir, tmp_path):
+    """A close-up, in which the colony overflows the frame, is named; the views that show it whole are not."""
+    close = tmp_path / "close"
+    render_scene(scene_dir.parent / "blob.ply", close,
+                 RenderConfig(width=64, height=48, views=12, no_rgb=True, margin=0.6), seed=2)
+    scene = load_scene(close)
+    masks = [frame.load_mask() for frame in scene.frames]
+    cut = [index for index, mask in enumerate(masks) if trust.edge_share(mask) > trust.CUT_EDGE_SHARE]
+    assert len(cut) >= 2
+    warnings = [w for w in capture_warnings(scene, RECIPE, needs_masks=True) if w["code"] == "colony_cut"]
+    assert len(warnings) == 1 and f"in {len(cut)} of 12 views" in warnings[0]["message"]
+    assert f"(views {', '.join(map(str, cut[:8]))}" in warnings[0]["message"] and "step back" in warnings[0]["message"]
+    # one cut view in twelve is below a tenth of them
+    one = dataclasses.replace(scene, frames=[scene.frames[cut[0]]] + load_scene(scene_dir).frames[:11])
+    assert "colony_cut" not in _codes(capture_warnings(one, RECIPE, needs_masks=True))
+
+
+def test_edge_share_counts_the_masks_pixels_on_the_images_outermost_rows_and_columns():
+    mask = np.zeros((10, 20), bool)
+    assert trust.edge_share(mask) == 0.0
+    mask[4:6, 8:12] = True  # inside
+    assert trust.edge_share(mask) == 0.0
+    mask[0, :5] = True  # 5 of the 56 edge pixels
+    assert trust.edge_share(mask) == pytest.approx(5 / 56)
+    assert trust.edge_share(np.ones((10, 20), bool)) == 1.0
+
+
+def test_the_span_of_a_colony_is_measured_from_the_views_that_show_it_whole():
+    whole, cut = np.zeros((100, 100), bool), np.ones((100, 100), bool)
+    whole[30:70, 20:80] = True  # spans 60 pixels
+    cut[:, :10] = False  # the frame bounds it: 100 pixels
+    assert colony_span([whole] * 3 + [cut] * 5) == 60
+    assert colony_span([whole] * 2 + [cut] * 5) == 100  # too few whole views: all of them count
+
+
 def test_masks_far_from_the_others_in_area_are_named(scene_dir, tmp_path):
     """A mask 10 times smaller than the median view's is ``mask_mismatch``; a fan's edge-on view (a fifth) is not."""
     copy = tmp_path / "scene"

@@ -8,6 +8,7 @@ Each warning is ``{"code": ..., "message": ...}`` with a stable short code:
 | ``views_unregistered`` | some of the photos a scene was reconstructed from did not register: the colony is measured from the others |
 | ``masks_empty`` | some views' masks show no coral |
 | ``mask_full`` | some masks cover the whole image: the colony is cut by the frame, or the mask is wrong |
+| ``colony_cut`` | in a tenth or more of the views the colony runs off the frame (its mask covers more than 2 % of the image's edge): the model learnt from colonies seen whole |
 | ``mask_mismatch`` | some masks' areas lie more than 10 times from the median mask's: masks made from photos that took the background, or missed most of the colony |
 | ``extractor_forced`` | the cloud comes from another extractor than the model was trained on |
 | ``recipe_mismatch`` | the cloud was extracted with other options than the training clouds |
@@ -34,7 +35,8 @@ from coralmeter.extract.base import PointCloud
 from coralmeter.inference import Prediction
 from coralmeter.novelty import WIDENED_WARNING
 from coralmeter.io.scene import Scene
-from coralmeter.reconstruct.pipeline import COLONY_PIXELS, RECONSTRUCT_KEY, TRAINED_SPAN, colony_span, photo_texture_scale
+from coralmeter.reconstruct.pipeline import (COLONY_PIXELS, CUT_EDGE_SHARE, RECONSTRUCT_KEY, TRAINED_SPAN, colony_span,
+                                             edge_share, photo_texture_scale)
 from coralmeter.recipe import InputRecipe, capture_kind
 
 MIN_VIEWS = 3
@@ -47,6 +49,8 @@ OUTLIER_SHARE = 0.5
 """Share of a cloud's points dropped from its bounding box above which ``points_filtered`` is raised."""
 FULL_MASK_SHARE = 0.99
 """A mask covering more than this share of its image is ``mask_full``."""
+CUT_VIEWS_SHARE = 0.1
+"""A scene with at least this share of its views cut by the frame gets ``colony_cut``."""
 SPAN_MARGIN = 1.1
 """A photographed scene's span may lie this factor beyond :data:`TRAINED_SPAN` before ``capture_differs`` is raised."""
 TRAINED_TEXTURE_SCALE = (0.59, 0.78)
@@ -94,7 +98,7 @@ def capture_warnings(scene: Scene, recipe: InputRecipe, needs_masks: bool) -> li
         found.append(warning("few_views", f"{views} views: fewer than {PHOTO_FEW_VIEWS} leave much of the colony unseen"))
     found += _unregistered(scene)
     if needs_masks and all(frame.mask_path is not None for frame in scene.frames):
-        empty, full, areas, masks = [], [], {}, []
+        empty, full, cut, areas, masks = [], [], [], {}, []
         for index, frame in enumerate(scene.frames):
             mask = frame.load_mask()
             masks.append(mask)
@@ -104,6 +108,8 @@ def capture_warnings(scene: Scene, recipe: InputRecipe, needs_masks: bool) -> li
                 full.append(index)
             else:
                 areas[index] = float(mask.mean())
+                if edge_share(mask) > CUT_EDGE_SHARE:
+                    cut.append(index)
         if len(empty) == views:
             raise CoralmeterError(f"{scene.root}: no view's mask shows the colony (all {views} are empty): "
                                   "check the masks (255 = coral)")
@@ -113,6 +119,11 @@ def capture_warnings(scene: Scene, recipe: InputRecipe, needs_masks: bool) -> li
         if full:
             found.append(warning("mask_full", f"the masks of {len(full)} of {views} views cover the whole image "
                                               f"(views {_list(full)}): the colony is cut by the frame, or the masks are wrong"))
+        if cut and len(cut) >= CUT_VIEWS_SHARE * views:
+            found.append(warning("colony_cut", f"the colony runs off the frame in {len(cut)} of {views} views "
+                                               f"(views {_list(cut)}): what lies beyond the frame is seen from fewer "
+                                               "views, and the model learnt from colonies seen whole; step back so that "
+                                               "the whole colony fits in every photo"))
         from coralmeter.reconstruct.masks import far_from_median
 
         odd = [index for index, far in zip(areas, far_from_median(list(areas.values()), MISMATCH_AREA_RATIO)) if far]

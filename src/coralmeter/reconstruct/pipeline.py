@@ -37,6 +37,10 @@ STEREO_PRESETS: tuple[str, ...] = ("default", "fast")
 COLONY_PIXELS = 282.0
 """How many pixels the colony spans in the shipped photo model's training photos (:func:`colony_span`; the median
 over its 448 colonies, 512×384 photos)."""
+CUT_EDGE_SHARE = 0.02
+"""A mask covering more than this share of its image's edge pixels shows a colony cut by the frame."""
+MIN_WHOLE_VIEWS = 3
+"""Fewest views showing the colony whole that :func:`colony_span` measures it from."""
 TRAINED_SPAN = (244.0, 321.0)
 """The same, 5th to 95th percentile (``benchmarks/photo_resolution.py --spans``)."""
 RESCALE_BAND = (0.8, 1.25)
@@ -347,11 +351,21 @@ def _reconstruct(photos_dir: Path, out: Path, options: ReconstructOptions, progr
     return report
 
 
+def edge_share(mask: np.ndarray) -> float:
+    """Share of an image's edge pixels (its outermost rows and columns) that its mask covers."""
+    edge = int(mask[0].sum()) + int(mask[-1].sum()) + int(mask[1:-1, 0].sum()) + int(mask[1:-1, -1].sum())
+    height, width = mask.shape
+    return edge / (2 * (height + width) - 4)
+
+
 def colony_span(masks: list[np.ndarray]) -> float:
     """How many pixels the colony spans in its photos: the median over the views of the longer side of its mask's
-    bounding box (0 when no mask shows it)."""
+    bounding box (0 when no mask shows it). Views in which the frame cuts the colony (:func:`edge_share` above
+    :data:`CUT_EDGE_SHARE`) are left out while :data:`MIN_WHOLE_VIEWS` others show it whole: the frame, not the
+    colony, bounds their masks."""
+    whole = [mask for mask in masks if edge_share(mask) <= CUT_EDGE_SHARE]
     spans = []
-    for mask in masks:
+    for mask in whole if len(whole) >= MIN_WHOLE_VIEWS else masks:
         rows, columns = np.nonzero(np.any(mask, axis=1))[0], np.nonzero(np.any(mask, axis=0))[0]
         if len(rows):
             spans.append(max(rows[-1] - rows[0], columns[-1] - columns[0]) + 1)
