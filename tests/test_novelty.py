@@ -17,8 +17,8 @@ from coralmeter.models.descriptors import model_descriptors
 from coralmeter.models.regressor import build_regressor
 from coralmeter.models.settings import ModelSettings
 from coralmeter.novelty import (FAR_DISAGREEMENT, FEATURES, CalibrationRow, EmbeddingReference, Novelty, coverage,
-                                disagreement, fit_alarm_widening, fit_blur_widening, fit_shape_alarm, fit_widening,
-                                one_sidedness)
+                                disagreement, fit_alarm_widening, fit_blur_widening, fit_cut_widening, fit_shape_alarm,
+                                fit_widening, one_sidedness)
 from coralmeter.recipe import InputRecipe
 from coralmeter.trust import novelty_warnings
 
@@ -494,6 +494,94 @@ def test_the_blur_widening_covers_90_percent_of_the_blurred_captures_and_no_othe
         fit_blur_widening(blurred[:4] + others, novelty, 0.9)
 
 
+def _cut_row(cut_share, error, source="close", texture_scale=None) -> CalibrationRow:
+    row = _alarm_row(error=error, source=source)
+    row.cut_share, row.texture_scale = cut_share, texture_scale
+    return row
+
+
+def test_the_cut_widening_covers_90_percent_of_the_close_ups_on_top_of_the_blur_widening():
+    novelty = _alarmed_novelty()
+    # eleven close-ups, 1.0 … 2.0 times 1.645 σ off: ×1.9 holds 10 of them; captures seen whole, or with a
+    # twentieth of their views cut, or not measured, farther off, do not count
+    cut = [_cut_row(0.3 + 0.01 * k, Z_90 * 0.01 * k) for k in range(10, 21)]
+    others = [_cut_row(0.0, 0.9)] * 30 + [_cut_row(0.05, 0.9)] * 10 + [_cut_row(None, 0.9)] * 30
+    fit_cut_widening(cut + others, novelty, 0.1)
+    assert novelty.cut_widening == pytest.approx({"volume": 1.9, "surface_area": 1.9})
+    assert novelty.cut_range == pytest.approx((0.1, 0.5))
+    plain = novelty.relative_std("volume", 0.1, np.zeros(5))
+    assert novelty.relative_std("volume", 0.1, np.zeros(5), cut_share=0.1) == pytest.approx(1.9 * plain)
+    for whole in (0.09, 0.0, None):
+        assert novelty.relative_std("volume", 0.1, np.zeros(5), cut_share=whole) == pytest.approx(plain)
+    assert coverage(cut, "volume", novelty) == pytest.approx(10 / 11)
+    assert novelty.beyond_calibration(np.zeros(5), cut_share=0.6) == ["cut_share"]
+    assert novelty.beyond_calibration(np.zeros(5), cut_share=0.4) == []
+    restored = Novelty.from_dict(novelty.to_dict())
+    assert restored.cut_widening == novelty.cut_widening and restored.cut_range == novelty.cut_range
+    earlier = novelty.to_dict()
+    del earlier["cut_widening"], earlier["cut_range"]
+    assert Novelty.from_dict(earlier).cut_widening is None and not Novelty.from_dict(earlier).cut(0.5)
+    # refitted, the old cut widening is not compounded; a blurred close-up's blur widening is counted first
+    fit_cut_widening(cut, novelty, 0.1)
+    assert novelty.cut_widening == pytest.approx({"volume": 1.9, "surface_area": 1.9})
+    novelty.blur_widening, novelty.blur_range = {"volume": 1.9, "surface_area": 1.0}, (0.9, 1.4)
+    fit_cut_widening([_cut_row(r.cut_share, 1 - r.truth["volume"], texture_scale=1.2) for r in cut], novelty, 0.1)
+    assert novelty.cut_widening == pytest.approx({"volume": 1.0, "surface_area": 1.9})
+    with pytest.raises(CoralmeterError, match="at least 5 captures with 10% or more of their views cut"):
+        fit_cut_widening(cut[:4] + others, novelty, 0.1)
+
+
+def test_calibrate_with_close_ups_alone_keeps_the_rest_of_the_calibration(tmp_path, monkeypatch):
+    from coralmeter.evaluate import calibrate as calibration
+
+    model = _widened(_model())
+    model.novelty.blur_widening, model.novelty.blur_range = {"volume": 1.5, "surface_area": 1.2}, (0.9, 1.4)
+    export_weights(model, tmp_path / "rendered.pt")  # a model of rendered scenes takes close-ups too
+    measured = []
+
+    def rows(model, novelty, root, split="all", source=None, progress=False, extractor=None, texture=False):
+        measured.append((root.name, texture))
+        return [_cut_row(0.3, Z_90 * 0.01 * k * 3.0, source=root.name) for k in range(10, 21)] + \
+            [_cut_row(0.0, 0.5, source=root.name)] * 3
+
+    monkeypatch.setattr(calibration, "calibration_rows", rows)
+    report = calibrate(tmp_path / "rendered.pt", None, [], tmp_path / "cut.pt", cut=[tmp_path / "pc_m0.8_rec",
+                                                                                      tmp_path / "pc_m0.6_rec"])
+    assert measured == [("pc_m0.8_rec", True), ("pc_m0.6_rec", True)]
+    before, after = load_model(tmp_path / "rendered.pt").novelty, load_model(tmp_path / "cut.pt").novelty
+    assert after.scale == before.scale and after.weights == before.weights and before.cut_widening is None
+    assert after.blur_widening == before.blur_widening
+    assert after.cut_widening["volume"] > 1.0 and after.cut_range == pytest.approx((0.1, 0.3))
+    assert after.fitted_on["cut_sources"] == {"pc_m0.8_rec": 11, "pc_m0.6_rec": 11}
+    entry = report["pc_m0.8_rec (cut)"]
+    assert entry["n"] == 11 and entry["volume"]["coverage_before"] < 0.9 <= entry["volume"]["coverage_after"]
+
+
+def test_predict_widens_sigma_for_a_close_up_and_leaves_mu(tmp_path):
+    from coralmeter.io.scene import load_scene
+    from coralmeter.render import RenderConfig, render_scene
+    from shapes import lobed_blob
+
+    lobed_blob(4).export(tmp_path / "blob.ply")
+    for name, margin in (("whole", 1.05), ("close", 0.6)):
+        render_scene(tmp_path / "blob.ply", tmp_path / name,
+                     RenderConfig(width=64, height=48, views=10, no_rgb=True, margin=margin), seed=2)
+    whole, close = load_scene(tmp_path / "whole"), load_scene(tmp_path / "close")
+    model = _widened(_model())
+    model.novelty.cut_widening, model.novelty.cut_range = {"volume": 2.0, "surface_area": 1.5}, (0.1, 1.0)
+    cloud = _cloud(seed=99)
+    plain, widened = predict_cloud(model, cloud, scene=whole), predict_cloud(model, cloud, scene=close)
+    assert plain.novelty["cut_share"] == 0.0 and widened.novelty["cut_share"] >= 0.2
+    assert (widened.volume, widened.surface_area) == (plain.volume, plain.surface_area)
+    assert widened.volume_std == pytest.approx(2.0 * plain.volume_std, rel=0.05)  # the views' spread differs a little
+    assert widened.novelty["cut_widening"] == {"volume": 2.0, "surface_area": 1.5}
+    assert plain.novelty["cut_widening"] is None
+    # the cut's part of the widening is told by colony_cut, not by unfamiliar
+    assert "unfamiliar" not in [w["code"] for w in novelty_warnings(widened)]
+    model.novelty.cut_widening = None
+    assert predict_cloud(model, cloud, scene=close).novelty["cut_share"] is None
+
+
 def _photo_model() -> LoadedModel:
     model = _widened(_model())
     model.recipe = dataclasses.replace(RECIPE, capture="photos")
@@ -526,7 +614,7 @@ def test_calibrate_with_blurred_photos_alone_keeps_the_rest_of_the_calibration(t
     plain = _model()
     plain.recipe = dataclasses.replace(RECIPE, capture="photos")
     export_weights(plain, tmp_path / "plain.pt")
-    with pytest.raises(CoralmeterError, match="no σ widening to add the blur's to"):
+    with pytest.raises(CoralmeterError, match="no σ widening to add a capture's to"):
         calibrate(tmp_path / "plain.pt", None, [], tmp_path / "out.pt", blurred=[tmp_path / "pb_blur_rec"])
     with pytest.raises(CoralmeterError, match="--reference"):
         calibrate(tmp_path / "photos.pt", None, [tmp_path], tmp_path / "out.pt")

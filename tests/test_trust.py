@@ -14,7 +14,7 @@ from coralmeter.inference import Prediction
 from coralmeter.io.scene import load_scene
 from coralmeter.recipe import InputRecipe
 from coralmeter import trust
-from coralmeter.reconstruct.pipeline import RECONSTRUCT_KEY, colony_span
+from coralmeter.reconstruct.pipeline import RECONSTRUCT_KEY, colony_span, cut_share
 from coralmeter.render import RenderConfig, render_scene
 from coralmeter.trust import capture_warnings, cloud_warnings, descriptor_warnings, novelty_warnings, result_warnings
 from captures import sharp_and_blurred_reef
@@ -100,6 +100,14 @@ def test_the_span_of_a_colony_is_measured_from_the_views_that_show_it_whole():
     cut[:, :10] = False  # the frame bounds it: 100 pixels
     assert colony_span([whole] * 3 + [cut] * 5) == 60
     assert colony_span([whole] * 2 + [cut] * 5) == 100  # too few whole views: all of them count
+
+
+def test_the_cut_share_counts_the_views_the_frame_cuts_and_not_wrong_masks():
+    whole, cut, full = np.zeros((100, 100), bool), np.zeros((100, 100), bool), np.ones((100, 100), bool)
+    whole[30:70, 20:80] = True
+    cut[:, :60] = True
+    assert cut_share([whole, cut, cut, full, np.zeros((100, 100), bool)]) == pytest.approx(2 / 5)
+    assert cut_share([]) == 0.0
 
 
 def test_masks_far_from_the_others_in_area_are_named(scene_dir, tmp_path):

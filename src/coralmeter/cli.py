@@ -242,7 +242,8 @@ def calibrate(out: Path, fit: Optional[list[Path]] = None, reference: Optional[P
               checkpoint: Optional[Path] = None,
               reference_split: Literal[SPLITS + ("all",)] = "train", fit_split: Literal[SPLITS + ("all",)] = "all",
               keep_widening: bool = False, unlike: Optional[list[Path]] = None,
-              second_opinion: Optional[Path] = None, blurred: Optional[list[Path]] = None) -> None:
+              second_opinion: Optional[Path] = None, blurred: Optional[list[Path]] = None,
+              cut: Optional[list[Path]] = None) -> None:
     """Fit how σ widens for inputs unlike the training set; write the calibrated model.
 
     Args:
@@ -267,13 +268,17 @@ def calibrate(out: Path, fit: Optional[list[Path]] = None, reference: Optional[P
             (reconstruct-dataset's output): their blurred captures fit how much σ widens for photos blurrier
             than the training photos. Given alone (no --fit, --reference), the model's calibration is
             kept and only this is fitted.
+        cut: calibration datasets of held-out colonies captured from near (render --margin below 1, then
+            reconstruct-dataset for a photo model): their captures in which the frame cuts the colony in a
+            tenth or more of the views fit how much σ widens for such close-ups (the colony_cut warning).
+            Given alone, as --blurred.
     """
     from coralmeter.evaluate.calibrate import calibrate as run_calibration
     from coralmeter.inference import load_model
 
     report = run_calibration(checkpoint, reference, fit or [], out, reference_split=reference_split,
                              fit_split=fit_split, keep_widening=keep_widening, unlike=unlike or [],
-                             second_opinion=second_opinion, blurred=blurred or [])
+                             second_opinion=second_opinion, blurred=blurred or [], cut=cut or [])
     print(f"{'source':24s} {'n':>4s}  volume 90% coverage  area 90% coverage  unfamiliar_shape")
     for source, entry in report.items():
         v, a = entry["volume"], entry["surface_area"]
@@ -287,6 +292,10 @@ def calibrate(out: Path, fit: Optional[list[Path]] = None, reference: Optional[P
         low, high = novelty.blur_range
         print(f"σ of blurred photos (texture beyond {low:.2f} px; calibrated to {high:.2f} px) widened "
               f"×{novelty.blur_widening['volume']:.2f} (volume), ×{novelty.blur_widening['surface_area']:.2f} (area)")
+    if novelty.cut_widening:
+        low, high = novelty.cut_range
+        print(f"σ of close-ups (the frame cutting the colony in {low:.0%} of the views or more; calibrated to {high:.0%}) "
+              f"widened ×{novelty.cut_widening['volume']:.2f} (volume), ×{novelty.cut_widening['surface_area']:.2f} (area)")
     print(f"written to {out}")
 
 

@@ -223,11 +223,13 @@ class Prediction:
     novelty: dict[str, Any] | None = None
     """With a σ widening: ``{"descriptor_distance", "embedding_distance", "views", "one_sided", "extractor_forced", "widening": {target: factor},
     "beyond_calibration": [feature, ...], "unfamiliar_shape", "shape_alarm", "alarm_widening": {target: factor} | None,
-    "second_opinion": {"checkpoint", target: μ} | None, "texture_scale", "blur_widening": {target: factor} | None}``
+    "second_opinion": {"checkpoint", target: μ} | None, "texture_scale", "blur_widening": {target: factor} | None,
+    "cut_share", "cut_widening": {target: factor} | None}``
     (the distance in units of a typical training coral's; the scene's views and one-sidedness,
     None without a scene, when they count as the training scenes'; the factor by which σ was
-    widened in all, and the parts of it the shape alarm and blurred photos gave; the second model's normalised
-    answers; the pixels the finest texture of the scene's photos spans, None when not measured)."""
+    widened in all, and the parts of it the shape alarm, blurred photos and a frame cutting the colony gave; the
+    second model's normalised answers; the pixels the finest texture of the scene's photos spans and the share of
+    its views cut by the frame, None when not measured)."""
     network_std: dict[str, float] | None = None
     """Per target, the network's σ (its variance plus the passes' spread) before any calibration."""
     embedding: np.ndarray | None = field(default=None, repr=False, compare=False)
@@ -248,6 +250,16 @@ def scene_texture_scale(scene: Scene | None) -> float | None:
     from coralmeter.reconstruct.pipeline import photo_texture_scale
 
     return photo_texture_scale(scene)
+
+
+def scene_cut_share(scene: Scene | None) -> float | None:
+    """Share of a scene's views in which the frame cuts the colony (``reconstruct.pipeline.cut_share`` of its masks;
+    None for no scene, or one without masks)."""
+    if scene is None or any(frame.mask_path is None for frame in scene.frames):
+        return None
+    from coralmeter.reconstruct.pipeline import cut_share
+
+    return cut_share([frame.load_mask() for frame in scene.frames])
 
 
 def capture_geometry(scene: Scene | str | Path | None, centre: np.ndarray) -> tuple[int | None, float | None]:
@@ -310,6 +322,7 @@ def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: 
             scene = load_scene(scene)
         views, one_sided = capture_geometry(scene, cloud.centre)
         texture = scene_texture_scale(scene) if model.novelty.blur_widening is not None else None
+        cut = scene_cut_share(scene) if model.novelty.cut_widening is not None else None
         forced = cloud.meta.get("extractor") != recipe.extractor
         standard = None if descriptors is None else standardised_descriptors(model, descriptors[0].numpy())
         second = second_answer(model, cloud, passes, seed, scene, cache)
@@ -320,20 +333,22 @@ def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: 
         widening = {}
         for target in TARGETS:
             relative = model.novelty.relative_std(target, network_std[target] / values[target], features,
-                                                  texture_scale=texture)
+                                                  texture_scale=texture, cut_share=cut)
             std = relative * values[target]
             widening[target] = std / max(values[f"{target}_std"], 1e-300)
             values[f"{target}_std"] = std
         novelty = {"descriptor_distance": None if standard is None else model.novelty.descriptor_distance(standard),
                    "embedding_distance": model.novelty.embedding_distance(embedding),
                    "views": views, "one_sided": one_sided, "extractor_forced": forced, "widening": widening,
-                   "beyond_calibration": model.novelty.beyond_calibration(features, texture),
+                   "beyond_calibration": model.novelty.beyond_calibration(features, texture, cut),
                    "unfamiliar_shape": unfamiliar, "shape_alarm": model.novelty.shape_alarm,
                    "alarm_widening": dict(model.novelty.alarm_widening) if unfamiliar and model.novelty.alarm_widening
                    else None,
                    "second_opinion": None if second is None else {"checkpoint": model.second.source, **second},
                    "texture_scale": texture,
-                   "blur_widening": dict(model.novelty.blur_widening) if model.novelty.blurred(texture) else None}
+                   "blur_widening": dict(model.novelty.blur_widening) if model.novelty.blurred(texture) else None,
+                   "cut_share": cut,
+                   "cut_widening": dict(model.novelty.cut_widening) if model.novelty.cut(cut) else None}
     return Prediction(n_points=len(cloud), descriptors_out_of_range=outside,
                       n_descriptors=0 if descriptors is None else int(descriptors.shape[-1]), novelty=novelty,
                       network_std=network_std, embedding=embedding, **values)

@@ -55,7 +55,10 @@ A photo model's σ also widens for a capture whose photos are blurrier than its 
 (``reconstruct.masks.capture_texture_scale`` above :attr:`Novelty.blur_range`'s first value):
 :attr:`Novelty.blur_widening` (:func:`fit_blur_widening`), fitted on held-out colonies photographed
 blurred, multiplies σ as the alarm's widening does. Only the photos tell a blur: the features
-above measure the cloud and the capture's geometry, not how sharp the photos were.
+above measure the cloud and the capture's geometry, not how sharp the photos were. In the same way
+:attr:`Novelty.cut_widening` (:func:`fit_cut_widening`), fitted on held-out close-ups, multiplies σ of a
+capture in whose views the frame cuts the colony (``reconstruct.pipeline.cut_share`` of its masks at
+least :attr:`Novelty.cut_range`'s first value): its masks tell it, not its cloud.
 """
 
 from __future__ import annotations
@@ -96,7 +99,7 @@ SHAPE_ALARM_MIN_CORALS = 20
 ALARM_WIDENING_MIN_CORALS = 5
 """Fewer calibration corals beyond the shape alarm than this: σ is not widened by the alarm."""
 BLUR_WIDENING_MIN_CORALS = 5
-"""Fewer blurred calibration captures than this: the blur widening is refused."""
+"""Fewer blurred (or cut) calibration captures than this: the blur (or cut) widening is refused."""
 
 
 def _typical_distance(points: np.ndarray) -> float:
@@ -189,6 +192,10 @@ class Novelty:
             fitted, σ is not widened for blur).
         blur_range: (the texture scale above which a capture is blurred, the largest among the blurred
             calibration captures), in pixels (None with no blur widening).
+        cut_widening: per target, the factor on σ of a capture in whose views the frame cuts the colony
+            (None: not fitted, σ is not widened for it).
+        cut_range: (the share of a capture's views cut by the frame from which it is widened, the largest among
+            the cut calibration captures) (None with no cut widening).
     """
 
     reference: np.ndarray
@@ -205,6 +212,8 @@ class Novelty:
     second_opinion: str | None = None
     blur_widening: dict[str, float] | None = None
     blur_range: tuple[float, float] | None = None
+    cut_widening: dict[str, float] | None = None
+    cut_range: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         self.reference = np.asarray(self.reference, dtype=np.float32)
@@ -245,10 +254,11 @@ class Novelty:
         return np.array([distance, few, sided, float(bool(forced)), unlike, *second])
 
     def relative_std(self, target: str, network_relative: float, features: np.ndarray, alarm: bool = True,
-                     texture_scale: float | None = None) -> float:
+                     texture_scale: float | None = None, cut_share: float | None = None) -> float:
         """The widened relative σ (σ / μ) of one target (features capped at :attr:`feature_max`; times
-        :attr:`alarm_widening` for an unfamiliar shape unless ``alarm`` is False, and :attr:`blur_widening` for a
-        capture whose photos' ``texture_scale`` makes it :meth:`blurred`)."""
+        :attr:`alarm_widening` for an unfamiliar shape unless ``alarm`` is False, :attr:`blur_widening` for a
+        capture whose photos' ``texture_scale`` makes it :meth:`blurred`, and :attr:`cut_widening` for one whose
+        ``cut_share`` makes it :meth:`cut`)."""
         weights = _per_feature(self.weights[target])
         capped = _per_feature(features)
         if self.feature_max is not None:
@@ -258,22 +268,31 @@ class Novelty:
             relative *= self.alarm_widening[target]
         if self.blurred(texture_scale):
             relative *= self.blur_widening[target]
+        if self.cut(cut_share):
+            relative *= self.cut_widening[target]
         return float(relative)
 
     def blurred(self, texture_scale: float | None) -> bool:
         """Whether a capture whose photos' texture spans ``texture_scale`` pixels gets the blur widening."""
         return self.blur_widening is not None and texture_scale is not None and texture_scale > self.blur_range[0]
 
+    def cut(self, cut_share: float | None) -> bool:
+        """Whether a capture with ``cut_share`` of its views cut by the frame gets the cut widening."""
+        return self.cut_widening is not None and cut_share is not None and cut_share >= self.cut_range[0]
+
     def unfamiliar_shape(self, features: np.ndarray) -> bool:
         """Whether an input captured like the training scenes lies beyond :attr:`shape_alarm` in embedding."""
         return self.shape_alarm is not None and captured_alike(features) and \
             float(_per_feature(features)[FEATURES.index("embedding")]) > self.shape_alarm
 
-    def beyond_calibration(self, features: np.ndarray, texture_scale: float | None = None) -> list[str]:
+    def beyond_calibration(self, features: np.ndarray, texture_scale: float | None = None,
+                           cut_share: float | None = None) -> list[str]:
         """The :data:`FEATURES` of an input that lie past the calibration corals' range while
         some target's σ widens with them (and ``texture_scale`` when the photos are blurrier than the blurred
-        calibration captures were): there σ is a lower bound of what the error may be."""
+        calibration captures were, ``cut_share`` when more of its views are cut than of any cut calibration
+        capture's): there σ is a lower bound of what the error may be."""
         beyond = ["texture_scale"] if self.blurred(texture_scale) and texture_scale > self.blur_range[1] else []
+        beyond += ["cut_share"] if self.cut(cut_share) and cut_share > self.cut_range[1] else []
         if self.feature_max is None:
             return beyond
         used = np.any([_per_feature(w) > 0 for w in self.weights.values()], axis=0)
@@ -291,7 +310,9 @@ class Novelty:
                 "alarm_widening": None if self.alarm_widening is None else dict(self.alarm_widening),
                 "second_opinion": self.second_opinion,
                 "blur_widening": None if self.blur_widening is None else dict(self.blur_widening),
-                "blur_range": None if self.blur_range is None else list(self.blur_range)}
+                "blur_range": None if self.blur_range is None else list(self.blur_range),
+                "cut_widening": None if self.cut_widening is None else dict(self.cut_widening),
+                "cut_range": None if self.cut_range is None else list(self.cut_range)}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Novelty | None:
@@ -313,8 +334,14 @@ class Novelty:
                    second_opinion=data.get("second_opinion"),
                    blur_widening=None if data.get("blur_widening") is None
                    else {t: float(v) for t, v in data["blur_widening"].items()},
-                   blur_range=None if data.get("blur_range") is None
-                   else (float(data["blur_range"][0]), float(data["blur_range"][1])))
+                   blur_range=_pair(data.get("blur_range")),
+                   cut_widening=None if data.get("cut_widening") is None
+                   else {t: float(v) for t, v in data["cut_widening"].items()},
+                   cut_range=_pair(data.get("cut_range")))
+
+
+def _pair(values: Sequence[float] | None) -> tuple[float, float] | None:
+    return None if values is None else (float(values[0]), float(values[1]))
 
 
 def disagreement(mean: dict[str, float], other: dict[str, float]) -> dict[str, float]:
@@ -371,20 +398,48 @@ def fit_blur_widening(rows: Sequence[CalibrationRow], novelty: Novelty, blurred_
         CoralmeterError: with fewer than :data:`BLUR_WIDENING_MIN_CORALS` such captures.
     """
     blurred = [r for r in rows if r.texture_scale is not None and r.texture_scale > blurred_from]
-    if len(blurred) < BLUR_WIDENING_MIN_CORALS:
+    _enough(blurred, rows, f"captures whose photos' texture spans more than {blurred_from:g} pixels",
+            "give reconstructions of blurred photos (--blurred)")
+    novelty.blur_widening = None
+    novelty.blur_widening = _capture_widening(blurred, novelty)
+    novelty.blur_range = (float(blurred_from), max(float(r.texture_scale) for r in blurred))
+
+
+def fit_cut_widening(rows: Sequence[CalibrationRow], novelty: Novelty, cut_from: float) -> None:
+    """Fit :attr:`Novelty.cut_widening` and :attr:`Novelty.cut_range` into ``novelty``: per target the factor on σ
+    (at least 1, on top of any blur widening) that makes μ ± 1.645σ hold 90 % (source-weighted) of the calibration
+    captures with at least ``cut_from`` of their views cut by the frame.
+
+    Raises:
+        CoralmeterError: with fewer than :data:`BLUR_WIDENING_MIN_CORALS` such captures.
+    """
+    cut = [r for r in rows if r.cut_share is not None and r.cut_share >= cut_from]
+    _enough(cut, rows, f"captures with {cut_from:.0%} or more of their views cut by the frame",
+            "give close-ups, in which the colony runs off the frame (--cut)")
+    novelty.cut_widening = None
+    novelty.cut_widening = _capture_widening(cut, novelty)
+    novelty.cut_range = (float(cut_from), max(float(r.cut_share) for r in cut))
+
+
+def _enough(chosen: Sequence[CalibrationRow], rows: Sequence[CalibrationRow], what: str, hint: str) -> None:
+    if len(chosen) < BLUR_WIDENING_MIN_CORALS:
         sources = ", ".join(dict.fromkeys(r.source for r in rows)) or "none"
-        raise CoralmeterError(f"fitting the blur widening needs at least {BLUR_WIDENING_MIN_CORALS} captures whose "
-                              f"photos' texture spans more than {blurred_from:g} pixels; {sources} gave {len(blurred)}: "
-                              "give reconstructions of blurred photos (--blurred)")
-    weight = _source_weights([r.source for r in blurred])
+        raise CoralmeterError(f"fitting the widening needs at least {BLUR_WIDENING_MIN_CORALS} {what}; {sources} gave "
+                              f"{len(chosen)}: {hint}")
+
+
+def _capture_widening(rows: Sequence[CalibrationRow], novelty: Novelty) -> dict[str, float]:
+    """Per target, the factor (at least 1) on σ as ``novelty`` widens it now that makes μ ± 1.645σ hold 90 %
+    (source-weighted) of ``rows``."""
+    weight = _source_weights([r.source for r in rows])
     factors = {}
     for target in TARGETS:
         z = np.array([abs(r.mean[target] - r.truth[target]) / r.mean[target]
-                      / novelty.relative_std(target, r.network_std[target] / r.mean[target], r.features)
-                      for r in blurred])
+                      / novelty.relative_std(target, r.network_std[target] / r.mean[target], r.features,
+                                             texture_scale=r.texture_scale, cut_share=r.cut_share)
+                      for r in rows])
         factors[target] = max(1.0, _covering_factor(z, weight))
-    novelty.blur_widening = factors
-    novelty.blur_range = (float(blurred_from), max(float(r.texture_scale) for r in blurred))
+    return factors
 
 
 def one_sidedness(positions: np.ndarray, centre: np.ndarray) -> float:
@@ -413,6 +468,8 @@ class CalibrationRow:
     coral_id: str = ""
     texture_scale: float | None = None
     """How many pixels the finest texture of the capture's photos spans (None: not measured, or not photos)."""
+    cut_share: float | None = None
+    """Share of the capture's views whose masks the frame cuts (None: not measured)."""
 
 
 def _source_weights(sources: Sequence[str]) -> np.ndarray:
@@ -471,7 +528,8 @@ def coverage(rows: Sequence[CalibrationRow], target: str, novelty: Novelty | Non
     inside = []
     for r in rows:
         relative = r.network_std[target] / r.mean[target]
-        std = (novelty.relative_std(target, relative, r.features, texture_scale=r.texture_scale) if novelty is not None
+        std = (novelty.relative_std(target, relative, r.features, texture_scale=r.texture_scale,
+                                            cut_share=r.cut_share) if novelty is not None
                else fallback_scale * relative) * r.mean[target]
         inside.append(abs(r.mean[target] - r.truth[target]) <= Z_90 * std)
     return float(np.mean(inside)) if inside else float("nan")

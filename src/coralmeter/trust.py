@@ -35,8 +35,9 @@ from coralmeter.extract.base import PointCloud
 from coralmeter.inference import Prediction
 from coralmeter.novelty import WIDENED_WARNING
 from coralmeter.io.scene import Scene
-from coralmeter.reconstruct.pipeline import (COLONY_PIXELS, CUT_EDGE_SHARE, RECONSTRUCT_KEY, TRAINED_SPAN, colony_span,
-                                             edge_share, photo_texture_scale)
+from coralmeter.reconstruct.pipeline import (COLONY_PIXELS, CUT_EDGE_SHARE, CUT_VIEWS_SHARE, RECONSTRUCT_KEY,
+                                             TRAINED_SPAN, WHOLE_IMAGE_SHARE, colony_span, edge_share,
+                                             photo_texture_scale)
 from coralmeter.recipe import InputRecipe, capture_kind
 
 MIN_VIEWS = 3
@@ -47,10 +48,8 @@ PHOTO_FEW_VIEWS = 12
 """A photographed scene with fewer views than this gets ``few_views``."""
 OUTLIER_SHARE = 0.5
 """Share of a cloud's points dropped from its bounding box above which ``points_filtered`` is raised."""
-FULL_MASK_SHARE = 0.99
+FULL_MASK_SHARE = WHOLE_IMAGE_SHARE
 """A mask covering more than this share of its image is ``mask_full``."""
-CUT_VIEWS_SHARE = 0.1
-"""A scene with at least this share of its views cut by the frame gets ``colony_cut``."""
 SPAN_MARGIN = 1.1
 """A photographed scene's span may lie this factor beyond :data:`TRAINED_SPAN` before ``capture_differs`` is raised."""
 TRAINED_TEXTURE_SCALE = (0.59, 0.78)
@@ -122,8 +121,9 @@ def capture_warnings(scene: Scene, recipe: InputRecipe, needs_masks: bool) -> li
         if cut and len(cut) >= CUT_VIEWS_SHARE * views:
             found.append(warning("colony_cut", f"the colony runs off the frame in {len(cut)} of {views} views "
                                                f"(views {_list(cut)}): what lies beyond the frame is seen from fewer "
-                                               "views, and the model learnt from colonies seen whole; step back so that "
-                                               "the whole colony fits in every photo"))
+                                               "views, and the model learnt from colonies seen whole (a model calibrated "
+                                               "with --cut widens σ for it); step back so that the whole colony fits in "
+                                               "every photo"))
         from coralmeter.reconstruct.masks import far_from_median
 
         odd = [index for index, far in zip(areas, far_from_median(list(areas.values()), MISMATCH_AREA_RATIO)) if far]
@@ -224,9 +224,11 @@ def novelty_warnings(prediction: Prediction) -> list[WarningEntry]:
         found.append(warning("beyond_calibration",
                              f"the input lies beyond the calibration corals in {', '.join(beyond)}: σ widens only as "
                              "far as they reach, so the interval may be too narrow; check the colony another way"))
-    # the alarm's own widening is told by unfamiliar_shape, the blur's by capture_differs; this warning tells the rest
+    # the alarm's own widening is told by unfamiliar_shape, the blur's by capture_differs, the cut's by colony_cut;
+    # this warning tells the rest
     alarm, blur = novelty.get("alarm_widening") or {}, novelty.get("blur_widening") or {}
-    widening = {target: factor / alarm.get(target, 1.0) / blur.get(target, 1.0)
+    cut = novelty.get("cut_widening") or {}
+    widening = {target: factor / alarm.get(target, 1.0) / blur.get(target, 1.0) / cut.get(target, 1.0)
                 for target, factor in novelty["widening"].items()}
     if max(widening.values()) <= WIDENED_WARNING:
         return found

@@ -7,7 +7,8 @@ must grow with the distance from it (:mod:`coralmeter.novelty`). The result is a
 model file with the widening in its record; ``predict`` and ``evaluate`` then apply it.
 
 A photo model's σ can also be widened for blurred photos (``blurred``: reconstructions of
-held-out colonies photographed out of focus), on its own, keeping the rest of its calibration.
+held-out colonies photographed out of focus), and any model's for close-ups, in whose views the frame
+cuts the colony (``cut``), on their own, keeping the rest of its calibration.
 """
 
 from __future__ import annotations
@@ -21,13 +22,15 @@ import numpy as np
 from coralmeter.errors import CoralmeterError
 from coralmeter.extract.base import PointCloud
 from coralmeter.inference import (LoadedModel, capture_geometry, export_weights, load_model, predict_cloud,
-                                  scene_texture_scale, second_answer, second_opinion_path, standardised_descriptors)
+                                  scene_cut_share, scene_texture_scale, second_answer, second_opinion_path,
+                                  standardised_descriptors)
 from coralmeter.inputs import TARGETS
 from coralmeter.io.dataset import Dataset
 from coralmeter.io.scene import load_scene
 from coralmeter.models.descriptors import DescriptorCache, model_descriptors
 from coralmeter.novelty import (K_NEIGHBOURS, CalibrationRow, EmbeddingReference, Novelty, coverage, disagreement,
-                                fit_alarm_widening, fit_blur_widening, fit_shape_alarm, fit_widening)
+                                fit_alarm_widening, fit_blur_widening, fit_cut_widening, fit_shape_alarm,
+                                fit_widening)
 
 log = logging.getLogger(__name__)
 
@@ -91,7 +94,8 @@ def calibration_rows(model: LoadedModel, novelty: Novelty, dataset_root: str | P
                      source: str | None = None, progress: bool = False,
                      extractor: str | None = None, texture: bool = False) -> list[CalibrationRow]:
     """Each coral's truth, μ, network σ and novelty features (``extractor``: another extractor's
-    clouds, as ``predict --force`` would measure them; ``texture``: also how blurred each scene's photos are)."""
+    clouds, as ``predict --force`` would measure them; ``texture``: also how blurred each scene's photos are, and
+    how many of its views the frame cuts)."""
     from tqdm.auto import tqdm
 
     forced = extractor is not None and extractor != model.recipe.extractor
@@ -110,7 +114,8 @@ def calibration_rows(model: LoadedModel, novelty: Novelty, dataset_root: str | P
                                                              forced=forced, embedding=prediction.embedding,
                                                              disagreement=None if second is None
                                                              else disagreement(mean, second)),
-                                   coral_id=record.id, texture_scale=scene_texture_scale(scene) if texture else None))
+                                   coral_id=record.id, texture_scale=scene_texture_scale(scene) if texture else None,
+                                   cut_share=scene_cut_share(scene) if texture else None))
     if not rows:
         raise CoralmeterError(f"no {split} corals of {dataset_root} have {extractor} clouds: "
                               "run 'coralmeter extract' for them first")
@@ -156,13 +161,14 @@ def fit_novelty(novelty: Novelty, rows: Sequence[CalibrationRow], before: dict[s
 def calibrate(checkpoint: str | Path | None, reference: str | Path | None, fit: Sequence[str | Path], out: str | Path,
               reference_split: str = "train", fit_split: str = "all", progress: bool = True,
               keep_widening: bool = False, unlike: Sequence[str | Path] = (),
-              second_opinion: str | Path | None = None, blurred: Sequence[str | Path] = ()) -> dict[str, Any]:
+              second_opinion: str | Path | None = None, blurred: Sequence[str | Path] = (),
+              cut: Sequence[str | Path] = ()) -> dict[str, Any]:
     """Fit the σ widening of a model and write the widened model to ``out``.
 
     Args:
         checkpoint: the model (default: the shipped one).
         reference: a dataset of the model's training corals, extracted as trained (None, with no
-            ``fit``: only the blur widening is fitted, on ``blurred``).
+            ``fit``: only the blur and cut widenings are fitted, on ``blurred`` and ``cut``).
         fit: calibration datasets held out from training (each one source); ``DIR@EXTRACTOR``
             reads that extractor's clouds, forced on the model (what ``predict --force`` does).
         out: the model file to write (``.pt``).
@@ -185,6 +191,10 @@ def calibrate(checkpoint: str | Path | None, reference: str | Path | None, fit: 
             of a blurred capture (:func:`coralmeter.novelty.fit_blur_widening`); they fit nothing else. With
             no ``reference`` and ``fit``, the model's calibration is kept and only this is fitted (a
             recalibration without ``blurred`` drops it, unless ``keep_widening``).
+        cut: calibration datasets of colonies held out from training captured from near, so that the frame cuts
+            the colony in some views: their captures with ``reconstruct.pipeline.CUT_VIEWS_SHARE`` or more of
+            their views cut fit the factor on σ of such a capture (:func:`coralmeter.novelty.fit_cut_widening`,
+            after the blur widening); they fit nothing else, and are kept or dropped as ``blurred`` are.
 
     Returns:
         Per calibration source: corals, and per target the 90 % coverage before and after, MAPE
@@ -193,8 +203,8 @@ def calibrate(checkpoint: str | Path | None, reference: str | Path | None, fit: 
     out = Path(out)
     if out.suffix != ".pt":
         raise CoralmeterError(f"--out {out}: give a .pt file name for the calibrated model")
-    if reference is None and not fit and blurred:
-        return calibrate_blur(checkpoint, blurred, out, split=fit_split, progress=progress)
+    if reference is None and not fit and (blurred or cut):
+        return calibrate_captures(checkpoint, out, blurred=blurred, cut=cut, split=fit_split, progress=progress)
     if not fit:
         raise CoralmeterError("give at least one calibration dataset (--fit DIR ...), held out from training")
     if reference is None:
@@ -237,8 +247,7 @@ def calibrate(checkpoint: str | Path | None, reference: str | Path | None, fit: 
         novelty.fitted_on = {**novelty.fitted_on, "embedding_reference": described, "shape_alarm_sources": report}
     else:
         novelty.fitted_on = {"reference": described, "sources": report}
-    if blurred:
-        report.update(_fit_blur(model, novelty, blurred, fit_split, progress))
+    report.update(_fit_captures(model, novelty, blurred, cut, fit_split, progress))
     model.novelty = novelty
     if not keep_widening:
         model.calibration = dict(novelty.scale)
@@ -247,20 +256,22 @@ def calibrate(checkpoint: str | Path | None, reference: str | Path | None, fit: 
     return report
 
 
-def calibrate_blur(checkpoint: str | Path | None, blurred: Sequence[str | Path], out: str | Path, split: str = "all",
-                   progress: bool = True) -> dict[str, Any]:
-    """Fit only a photo model's blur widening on ``blurred`` (as :func:`calibrate`'s) and write the model to ``out``,
-    the rest of its calibration as it was.
+def calibrate_captures(checkpoint: str | Path | None, out: str | Path, blurred: Sequence[str | Path] = (),
+                       cut: Sequence[str | Path] = (), split: str = "all", progress: bool = True) -> dict[str, Any]:
+    """Fit only a model's blur widening on ``blurred`` and cut widening on ``cut`` (as :func:`calibrate`'s) and write
+    the model to ``out``, the rest of its calibration as it was (a widening not asked for is kept).
 
     Returns:
-        Per blurred source: its blurred captures, and per target the 90 % coverage before and after and MAPE.
+        Per blurred (cut) source: its blurred (cut) captures, and per target the 90 % coverage before and after and
+        MAPE.
     """
     model = load_model(checkpoint)
-    _check_blur_model(model)
+    if blurred:
+        _check_blur_model(model)
     if model.novelty is None:
-        raise CoralmeterError(f"{model.source} has no σ widening to add the blur's to: calibrate it with --reference "
+        raise CoralmeterError(f"{model.source} has no σ widening to add a capture's to: calibrate it with --reference "
                               "and --fit first")
-    report = _fit_blur(model, model.novelty, blurred, split, progress)
+    report = _fit_captures(model, model.novelty, blurred, cut, split, progress)
     model.calibrated = True
     export_weights(model, Path(out))
     return report
@@ -272,30 +283,37 @@ def _check_blur_model(model: LoadedModel) -> None:
                               "photo model's σ widens for blurred photos")
 
 
-def _fit_blur(model: LoadedModel, novelty: Novelty, blurred: Sequence[str | Path], split: str,
-              progress: bool) -> dict[str, Any]:
-    """Fit ``novelty``'s blur widening on the blurred datasets; their coverage before and after."""
+def _fit_captures(model: LoadedModel, novelty: Novelty, blurred: Sequence[str | Path], cut: Sequence[str | Path],
+                  split: str, progress: bool) -> dict[str, Any]:
+    """Fit ``novelty``'s blur widening on the blurred datasets, then its cut widening on the cut ones; their captures'
+    coverage before and after."""
     from coralmeter.reconstruct.masks import AGREEMENT_BLURRED_SCALE
+    from coralmeter.reconstruct.pipeline import CUT_VIEWS_SHARE
 
-    rows: list[CalibrationRow] = []
-    for entry in blurred:
-        root, extractor = split_fit_entry(entry)
-        rows += calibration_rows(model, novelty, root, split, progress=progress, extractor=extractor, texture=True)
-    fit_blur_widening(rows, novelty, AGREEMENT_BLURRED_SCALE)
-    novelty.fitted_on = {**novelty.fitted_on, "blur_sources": {
-        source: sum(novelty.blurred(r.texture_scale) for r in rows if r.source == source)
-        for source in dict.fromkeys(r.source for r in rows)}}
     report: dict[str, Any] = {}
-    for source in dict.fromkeys(r.source for r in rows):
-        part = [r for r in rows if r.source == source and novelty.blurred(r.texture_scale)]
-        if not part:
+    for entries, fit, start, kind, picked, without in (
+            (blurred, fit_blur_widening, AGREEMENT_BLURRED_SCALE, "blurred", novelty.blurred, {"texture_scale": None}),
+            (cut, fit_cut_widening, CUT_VIEWS_SHARE, "cut", novelty.cut, {"cut_share": None})):
+        if not entries:
             continue
-        unblurred = [CalibrationRow(**{**vars(r), "texture_scale": None}) for r in part]
-        report[f"{source} (blurred)"] = {"n": len(part), "unfamiliar_shape": float(np.mean([
-            novelty.unfamiliar_shape(r.features) for r in part])), **{
-            target: {"coverage_before": coverage(unblurred, target, novelty),
-                     "coverage_after": coverage(part, target, novelty),
-                     "mape": 100 * float(np.mean([abs(r.mean[target] - r.truth[target]) / r.truth[target] for r in part])),
-                     "mean_features": np.stack([r.features for r in part]).mean(axis=0).round(4).tolist()}
-            for target in TARGETS}}
+        rows: list[CalibrationRow] = []
+        for entry in entries:
+            root, extractor = split_fit_entry(entry)
+            rows += calibration_rows(model, novelty, root, split, progress=progress, extractor=extractor, texture=True)
+        fit(rows, novelty, start)
+        statistic = next(iter(without))
+        chosen = [r for r in rows if picked(getattr(r, statistic))]
+        novelty.fitted_on = {**novelty.fitted_on, f"{'blur' if kind == 'blurred' else kind}_sources": {
+            source: sum(r.source == source for r in chosen) for source in dict.fromkeys(r.source for r in rows)}}
+        for source in dict.fromkeys(r.source for r in chosen):
+            part = [r for r in chosen if r.source == source]
+            plain = [CalibrationRow(**{**vars(r), **without}) for r in part]
+            report[f"{source} ({kind})"] = {"n": len(part), "unfamiliar_shape": float(np.mean([
+                novelty.unfamiliar_shape(r.features) for r in part])), **{
+                target: {"coverage_before": coverage(plain, target, novelty),
+                         "coverage_after": coverage(part, target, novelty),
+                         "mape": 100 * float(np.mean([abs(r.mean[target] - r.truth[target]) / r.truth[target]
+                                                      for r in part])),
+                         "mean_features": np.stack([r.features for r in part]).mean(axis=0).round(4).tolist()}
+                for target in TARGETS}}
     return report

@@ -39,6 +39,11 @@ COLONY_PIXELS = 282.0
 over its 448 colonies, 512×384 photos)."""
 CUT_EDGE_SHARE = 0.02
 """A mask covering more than this share of its image's edge pixels shows a colony cut by the frame."""
+WHOLE_IMAGE_SHARE = 0.99
+"""A mask covering more than this share of its image is not a colony the frame cuts but a wrong mask."""
+CUT_VIEWS_SHARE = 0.1
+"""A capture with at least this share of its views cut by the frame (:func:`cut_share`) is a close-up: ``predict``
+warns ``colony_cut``, and a model with a cut widening widens σ."""
 MIN_WHOLE_VIEWS = 3
 """Fewest views showing the colony whole that :func:`colony_span` measures it from."""
 TRAINED_SPAN = (244.0, 321.0)
@@ -356,6 +361,14 @@ def edge_share(mask: np.ndarray) -> float:
     edge = int(mask[0].sum()) + int(mask[-1].sum()) + int(mask[1:-1, 0].sum()) + int(mask[1:-1, -1].sum())
     height, width = mask.shape
     return edge / (2 * (height + width) - 4)
+
+
+def cut_share(masks: list[np.ndarray]) -> float:
+    """Share of the views in which the frame cuts the colony: masks covering more than :data:`CUT_EDGE_SHARE` of
+    their image's edge (a mask covering the whole image, or none of it, counts as uncut)."""
+    if not masks:
+        return 0.0
+    return sum(CUT_EDGE_SHARE < edge_share(mask) and mask.mean() <= WHOLE_IMAGE_SHARE for mask in masks) / len(masks)
 
 
 def colony_span(masks: list[np.ndarray]) -> float:
