@@ -531,6 +531,35 @@ def test_the_cut_widening_covers_90_percent_of_the_close_ups_on_top_of_the_blur_
         fit_cut_widening(cut[:4] + others, novelty, 0.1)
 
 
+def test_close_ups_have_a_shape_alarm_of_their_own():
+    novelty = _alarmed_novelty()
+    novelty.alarm_widening = {"volume": 9.0, "surface_area": 9.0}
+    # 21 close-ups, all beyond the whole colonies' alarm (0.5) in embedding, 1.0 … 2.0 times 1.645 σ off: their own
+    # alarm is the 95th percentile of their embeddings, and only the one beyond it gets the alarm's ×9
+    embeddings = np.linspace(0.6, 1.6, 21)
+    cut = [_cut_row(0.3, Z_90 * 0.01 * (10 + i / 2)) for i in range(21)]
+    for row, embedding in zip(cut, embeddings):
+        row.features = np.array([0.0, 0.0, 0.0, 0.0, embedding])
+    fit_cut_widening(cut, novelty, 0.1)
+    assert novelty.cut_alarm == pytest.approx(1.55) and novelty.alarm_for(0.3) == novelty.cut_alarm
+    assert novelty.alarm_for(0.05) == novelty.alarm_for(None) == 0.5
+    assert novelty.cut_widening == pytest.approx({"volume": 1.85, "surface_area": 1.85})  # 19 of the 21 within
+    within, beyond = np.array([0.0, 0.0, 0.0, 0.0, 1.0]), np.array([0.0, 0.0, 0.0, 0.0, 1.6])
+    assert not novelty.unfamiliar_shape(within, cut_share=0.3) and novelty.unfamiliar_shape(within)
+    assert novelty.unfamiliar_shape(beyond, cut_share=0.3)
+    plain = novelty.relative_std("volume", 0.1, within, alarm=False)
+    assert novelty.relative_std("volume", 0.1, within, cut_share=0.3) == pytest.approx(1.85 * plain)
+    assert novelty.relative_std("volume", 0.1, within) == pytest.approx(9.0 * plain)  # seen whole, the alarm's
+    assert novelty.relative_std("volume", 0.1, beyond, cut_share=0.3) == pytest.approx(9.0 * 1.85 * plain)
+    assert Novelty.from_dict(novelty.to_dict()).cut_alarm == novelty.cut_alarm
+    earlier = novelty.to_dict()
+    del earlier["cut_alarm"]
+    assert Novelty.from_dict(earlier).cut_alarm is None and Novelty.from_dict(earlier).alarm_for(0.3) == 0.5
+    # too few close-ups for an alarm of their own: the whole colonies' serves them
+    fit_cut_widening(cut[:19], novelty, 0.1)
+    assert novelty.cut_alarm is None and novelty.unfamiliar_shape(within, cut_share=0.3)
+
+
 def test_calibrate_with_close_ups_alone_keeps_the_rest_of_the_calibration(tmp_path, monkeypatch):
     from coralmeter.evaluate import calibrate as calibration
 

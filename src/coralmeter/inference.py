@@ -329,7 +329,7 @@ def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: 
         features = model.novelty.features(standard, model.novelty.trained_views if views is None else views, one_sided,
                                           forced=forced, embedding=embedding,
                                           disagreement=None if second is None else disagreement(values, second))
-        unfamiliar = model.novelty.unfamiliar_shape(features)
+        unfamiliar = model.novelty.unfamiliar_shape(features, cut)
         widening = {}
         for target in TARGETS:
             relative = model.novelty.relative_std(target, network_std[target] / values[target], features,
@@ -341,7 +341,7 @@ def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: 
                    "embedding_distance": model.novelty.embedding_distance(embedding),
                    "views": views, "one_sided": one_sided, "extractor_forced": forced, "widening": widening,
                    "beyond_calibration": model.novelty.beyond_calibration(features, texture, cut),
-                   "unfamiliar_shape": unfamiliar, "shape_alarm": model.novelty.shape_alarm,
+                   "unfamiliar_shape": unfamiliar, "shape_alarm": model.novelty.alarm_for(cut),
                    "alarm_widening": dict(model.novelty.alarm_widening) if unfamiliar and model.novelty.alarm_widening
                    else None,
                    "second_opinion": None if second is None else {"checkpoint": model.second.source, **second},

@@ -58,7 +58,9 @@ blurred, multiplies σ as the alarm's widening does. Only the photos tell a blur
 above measure the cloud and the capture's geometry, not how sharp the photos were. In the same way
 :attr:`Novelty.cut_widening` (:func:`fit_cut_widening`), fitted on held-out close-ups, multiplies σ of a
 capture in whose views the frame cuts the colony (``reconstruct.pipeline.cut_share`` of its masks at
-least :attr:`Novelty.cut_range`'s first value): its masks tell it, not its cloud.
+least :attr:`Novelty.cut_range`'s first value): its masks tell it, not its cloud. A cut cloud's embedding
+lies farther out than a whole colony's, so a close-up has a shape alarm of its own, fitted on the cut
+calibration captures as the shape alarm is on the whole ones (:attr:`Novelty.cut_alarm`).
 """
 
 from __future__ import annotations
@@ -196,6 +198,8 @@ class Novelty:
             (None: not fitted, σ is not widened for it).
         cut_range: (the share of a capture's views cut by the frame from which it is widened, the largest among
             the cut calibration captures) (None with no cut widening).
+        cut_alarm: the ``embedding`` feature above which a capture that gets the cut widening is an unfamiliar
+            shape (None: :attr:`shape_alarm` serves it too).
     """
 
     reference: np.ndarray
@@ -214,6 +218,7 @@ class Novelty:
     blur_range: tuple[float, float] | None = None
     cut_widening: dict[str, float] | None = None
     cut_range: tuple[float, float] | None = None
+    cut_alarm: float | None = None
 
     def __post_init__(self) -> None:
         self.reference = np.asarray(self.reference, dtype=np.float32)
@@ -264,7 +269,7 @@ class Novelty:
         if self.feature_max is not None:
             capped = np.minimum(capped, _per_feature(self.feature_max))
         relative = math.sqrt((self.scale[target] * network_relative) ** 2 + float(np.sum((weights * capped) ** 2)))
-        if alarm and self.alarm_widening is not None and self.unfamiliar_shape(features):
+        if alarm and self.alarm_widening is not None and self.unfamiliar_shape(features, cut_share):
             relative *= self.alarm_widening[target]
         if self.blurred(texture_scale):
             relative *= self.blur_widening[target]
@@ -280,10 +285,16 @@ class Novelty:
         """Whether a capture with ``cut_share`` of its views cut by the frame gets the cut widening."""
         return self.cut_widening is not None and cut_share is not None and cut_share >= self.cut_range[0]
 
-    def unfamiliar_shape(self, features: np.ndarray) -> bool:
-        """Whether an input captured like the training scenes lies beyond :attr:`shape_alarm` in embedding."""
-        return self.shape_alarm is not None and captured_alike(features) and \
-            float(_per_feature(features)[FEATURES.index("embedding")]) > self.shape_alarm
+    def unfamiliar_shape(self, features: np.ndarray, cut_share: float | None = None) -> bool:
+        """Whether an input captured like the training scenes lies beyond its alarm in embedding: :attr:`cut_alarm`
+        for a capture with ``cut_share`` of its views cut that gets the cut widening, else :attr:`shape_alarm`."""
+        threshold = self.alarm_for(cut_share)
+        return threshold is not None and captured_alike(features) and \
+            float(_per_feature(features)[FEATURES.index("embedding")]) > threshold
+
+    def alarm_for(self, cut_share: float | None = None) -> float | None:
+        """The shape alarm that applies to a capture with ``cut_share`` of its views cut by the frame."""
+        return self.cut_alarm if self.cut_alarm is not None and self.cut(cut_share) else self.shape_alarm
 
     def beyond_calibration(self, features: np.ndarray, texture_scale: float | None = None,
                            cut_share: float | None = None) -> list[str]:
@@ -312,7 +323,7 @@ class Novelty:
                 "blur_widening": None if self.blur_widening is None else dict(self.blur_widening),
                 "blur_range": None if self.blur_range is None else list(self.blur_range),
                 "cut_widening": None if self.cut_widening is None else dict(self.cut_widening),
-                "cut_range": None if self.cut_range is None else list(self.cut_range)}
+                "cut_range": None if self.cut_range is None else list(self.cut_range), "cut_alarm": self.cut_alarm}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Novelty | None:
@@ -337,7 +348,8 @@ class Novelty:
                    blur_range=_pair(data.get("blur_range")),
                    cut_widening=None if data.get("cut_widening") is None
                    else {t: float(v) for t, v in data["cut_widening"].items()},
-                   cut_range=_pair(data.get("cut_range")))
+                   cut_range=_pair(data.get("cut_range")),
+                   cut_alarm=None if data.get("cut_alarm") is None else float(data["cut_alarm"]))
 
 
 def _pair(values: Sequence[float] | None) -> tuple[float, float] | None:
@@ -406,9 +418,11 @@ def fit_blur_widening(rows: Sequence[CalibrationRow], novelty: Novelty, blurred_
 
 
 def fit_cut_widening(rows: Sequence[CalibrationRow], novelty: Novelty, cut_from: float) -> None:
-    """Fit :attr:`Novelty.cut_widening` and :attr:`Novelty.cut_range` into ``novelty``: per target the factor on σ
-    (at least 1, on top of any blur widening) that makes μ ± 1.645σ hold 90 % (source-weighted) of the calibration
-    captures with at least ``cut_from`` of their views cut by the frame.
+    """Fit :attr:`Novelty.cut_widening`, :attr:`Novelty.cut_range` and :attr:`Novelty.cut_alarm` into ``novelty``:
+    the alarm as :func:`fit_shape_alarm` fits the shape alarm, on the calibration captures with at least ``cut_from``
+    of their views cut by the frame (None with too few of them, or no shape alarm: then the shape alarm serves them),
+    and per target the factor on σ (at least 1, on top of any blur widening and of the alarm's widening where the cut
+    alarm is raised) that makes μ ± 1.645σ hold 90 % (source-weighted) of those captures.
 
     Raises:
         CoralmeterError: with fewer than :data:`BLUR_WIDENING_MIN_CORALS` such captures.
@@ -416,9 +430,10 @@ def fit_cut_widening(rows: Sequence[CalibrationRow], novelty: Novelty, cut_from:
     cut = [r for r in rows if r.cut_share is not None and r.cut_share >= cut_from]
     _enough(cut, rows, f"captures with {cut_from:.0%} or more of their views cut by the frame",
             "give close-ups, in which the colony runs off the frame (--cut)")
-    novelty.cut_widening = None
-    novelty.cut_widening = _capture_widening(cut, novelty)
     novelty.cut_range = (float(cut_from), max(float(r.cut_share) for r in cut))
+    novelty.cut_alarm = None if novelty.shape_alarm is None else fit_shape_alarm(cut)
+    novelty.cut_widening = {target: 1.0 for target in TARGETS}  # so that the cut alarm applies while fitting
+    novelty.cut_widening = _capture_widening(cut, novelty)
 
 
 def _enough(chosen: Sequence[CalibrationRow], rows: Sequence[CalibrationRow], what: str, hint: str) -> None:

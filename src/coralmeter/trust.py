@@ -216,7 +216,8 @@ def novelty_warnings(prediction: Prediction) -> list[WarningEntry]:
         found.append(warning("unfamiliar_shape",
                              f"what the network makes of this colony lies farther from its training corals "
                              f"({novelty['embedding_distance']:.2f}× their spacing) than it does for 95 % of held-out "
-                             f"colonies captured alike ({1 + novelty['shape_alarm']:.2f}×): its shape may be one the "
+                             f"{'close-ups' if novelty.get('cut_widening') else 'colonies captured alike'} "
+                             f"({1 + novelty['shape_alarm']:.2f}×): its shape may be one the "
                              "model never learnt, and the numbers and their σ may both be wrong; check it another way"
                              + _alarm_widening(novelty.get("alarm_widening"))))
     beyond = novelty.get("beyond_calibration") or []

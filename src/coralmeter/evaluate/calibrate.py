@@ -148,8 +148,8 @@ def fit_novelty(novelty: Novelty, rows: Sequence[CalibrationRow], before: dict[s
     rows = [*rows, *unlike]
     for source in dict.fromkeys(r.source for r in rows):
         part = [r for r in rows if r.source == source]
-        report[source] = {"n": len(part), "unfamiliar_shape": float(np.mean([novelty.unfamiliar_shape(r.features)
-                                                                             for r in part])), **{
+        report[source] = {"n": len(part), "unfamiliar_shape": float(np.mean([
+            novelty.unfamiliar_shape(r.features, r.cut_share) for r in part])), **{
             target: {"coverage_before": coverage(part, target, None, before[target]),
                      "coverage_after": coverage(part, target, novelty),
                      "mape": 100 * float(np.mean([abs(r.mean[target] - r.truth[target]) / r.truth[target] for r in part])),
@@ -309,7 +309,7 @@ def _fit_captures(model: LoadedModel, novelty: Novelty, blurred: Sequence[str | 
             part = [r for r in chosen if r.source == source]
             plain = [CalibrationRow(**{**vars(r), **without}) for r in part]
             report[f"{source} ({kind})"] = {"n": len(part), "unfamiliar_shape": float(np.mean([
-                novelty.unfamiliar_shape(r.features) for r in part])), **{
+                novelty.unfamiliar_shape(r.features, r.cut_share) for r in part])), **{
                 target: {"coverage_before": coverage(plain, target, novelty),
                          "coverage_after": coverage(part, target, novelty),
                          "mape": 100 * float(np.mean([abs(r.mean[target] - r.truth[target]) / r.truth[target]
