@@ -296,6 +296,9 @@ def calibrate(out: Path, fit: Optional[list[Path]] = None, reference: Optional[P
         low, high = novelty.cut_range
         print(f"σ of close-ups (the frame cutting the colony in {low:.0%} of the views or more; calibrated to {high:.0%}) "
               f"widened ×{novelty.cut_widening['volume']:.2f} (volume), ×{novelty.cut_widening['surface_area']:.2f} (area)")
+        if novelty.cut_alarm is not None:
+            print(f"close-ups' own shape alarm: embedding feature above {novelty.cut_alarm:.2f} (whole colonies': "
+                  f"{novelty.shape_alarm:.2f})")
     print(f"written to {out}")
 
 
