@@ -331,6 +331,14 @@ def test_the_shipped_model_carries_the_shape_alarm_beside_its_widening():
     assert shipped.novelty.alarm_widening["volume"] == 1.0 and shipped.novelty.alarm_widening["surface_area"] > 2.0
 
 
+def test_the_shipped_model_widens_sigma_for_close_ups_with_an_alarm_of_their_own():
+    novelty = load_model(None).novelty
+    # fitted on 58 close-ups of fresh colonies rendered at margins 0.8 and 0.6 (0.28.0)
+    assert novelty.cut_widening["volume"] > 1.1 and novelty.cut_widening["surface_area"] == 1.0
+    assert novelty.cut_range == (0.1, 1.0) and novelty.cut_alarm > novelty.shape_alarm
+    assert sum(novelty.fitted_on["cut_sources"].values()) == 58
+
+
 def test_the_shipped_photo_model_carries_a_shape_alarm_of_its_own():
     photos = load_model(default_checkpoint("photos"))
     assert photos.source != load_model(None).source and photos.novelty.embedding is not None
