@@ -349,6 +349,9 @@ def test_the_shipped_photo_model_carries_a_shape_alarm_of_its_own():
     # σ of volume widened for blurred photos, fitted on 28 fresh colonies photographed blurred (0.27.0)
     assert photos.novelty.blur_widening["volume"] > 1.2 and photos.novelty.blur_widening["surface_area"] == 1.0
     assert photos.novelty.blur_range[0] == 0.9 and photos.novelty.blur_range[1] > 1.3
+    # and for close-ups, with their own shape alarm, fitted on 57 close-ups of 49 fresh colonies (0.28.0)
+    assert photos.novelty.cut_widening["volume"] > 1.2 and photos.novelty.cut_widening["surface_area"] > 1.2
+    assert photos.novelty.cut_alarm > photos.novelty.shape_alarm and sum(photos.novelty.fitted_on["cut_sources"].values()) == 57
 
 
 def _alarmed_novelty() -> Novelty:
