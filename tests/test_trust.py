@@ -14,7 +14,7 @@ from coralmeter.inference import Prediction
 from coralmeter.io.scene import load_scene
 from coralmeter.recipe import InputRecipe
 from coralmeter import trust
-from coralmeter.reconstruct.pipeline import RECONSTRUCT_KEY, colony_span, cut_share
+from coralmeter.reconstruct.pipeline import CUT_EDGE_SHARE, RECONSTRUCT_KEY, colony_span, cut_share, edge_share
 from coralmeter.render import RenderConfig, render_scene
 from coralmeter.trust import capture_warnings, cloud_warnings, descriptor_warnings, novelty_warnings, result_warnings
 from captures import sharp_and_blurred_reef
@@ -74,7 +74,7 @@ def test_a_colony_the_frame_cuts_in_many_views_is_colony_cut(scene_dir, tmp_path
                  RenderConfig(width=64, height=48, views=12, no_rgb=True, margin=0.6), seed=2)
     scene = load_scene(close)
     masks = [frame.load_mask() for frame in scene.frames]
-    cut = [index for index, mask in enumerate(masks) if trust.edge_share(mask) > trust.CUT_EDGE_SHARE]
+    cut = [index for index, mask in enumerate(masks) if edge_share(mask) > CUT_EDGE_SHARE]
     assert len(cut) >= 2
     warnings = [w for w in capture_warnings(scene, RECIPE, needs_masks=True) if w["code"] == "colony_cut"]
     assert len(warnings) == 1 and f"in {len(cut)} of 12 views" in warnings[0]["message"]
@@ -86,12 +86,12 @@ def test_a_colony_the_frame_cuts_in_many_views_is_colony_cut(scene_dir, tmp_path
 
 def test_edge_share_counts_the_masks_pixels_on_the_images_outermost_rows_and_columns():
     mask = np.zeros((10, 20), bool)
-    assert trust.edge_share(mask) == 0.0
+    assert edge_share(mask) == 0.0
     mask[4:6, 8:12] = True  # inside
-    assert trust.edge_share(mask) == 0.0
+    assert edge_share(mask) == 0.0
     mask[0, :5] = True  # 5 of the 56 edge pixels
-    assert trust.edge_share(mask) == pytest.approx(5 / 56)
-    assert trust.edge_share(np.ones((10, 20), bool)) == 1.0
+    assert edge_share(mask) == pytest.approx(5 / 56)
+    assert edge_share(np.ones((10, 20), bool)) == 1.0
 
 
 def test_the_span_of_a_colony_is_measured_from_the_views_that_show_it_whole():

@@ -35,9 +35,8 @@ from coralmeter.extract.base import PointCloud
 from coralmeter.inference import Prediction
 from coralmeter.novelty import WIDENED_WARNING
 from coralmeter.io.scene import Scene
-from coralmeter.reconstruct.pipeline import (COLONY_PIXELS, CUT_EDGE_SHARE, CUT_VIEWS_SHARE, RECONSTRUCT_KEY,
-                                             TRAINED_SPAN, WHOLE_IMAGE_SHARE, colony_span, edge_share,
-                                             photo_texture_scale)
+from coralmeter.reconstruct.pipeline import (COLONY_PIXELS, CUT_VIEWS_SHARE, RECONSTRUCT_KEY, TRAINED_SPAN,
+                                             WHOLE_IMAGE_SHARE, colony_span, frame_cuts, photo_texture_scale)
 from coralmeter.recipe import InputRecipe, capture_kind
 
 MIN_VIEWS = 3
@@ -107,7 +106,7 @@ def capture_warnings(scene: Scene, recipe: InputRecipe, needs_masks: bool) -> li
                 full.append(index)
             else:
                 areas[index] = float(mask.mean())
-                if edge_share(mask) > CUT_EDGE_SHARE:
+                if frame_cuts(mask):
                     cut.append(index)
         if len(empty) == views:
             raise CoralmeterError(f"{scene.root}: no view's mask shows the colony (all {views} are empty): "

@@ -363,12 +363,17 @@ def edge_share(mask: np.ndarray) -> float:
     return edge / (2 * (height + width) - 4)
 
 
+def frame_cuts(mask: np.ndarray) -> bool:
+    """Whether the frame cuts the colony in a view: its mask covers more than :data:`CUT_EDGE_SHARE` of the image's
+    edge (a mask covering the whole image, or none of it, counts as uncut)."""
+    return CUT_EDGE_SHARE < edge_share(mask) and mask.mean() <= WHOLE_IMAGE_SHARE
+
+
 def cut_share(masks: list[np.ndarray]) -> float:
-    """Share of the views in which the frame cuts the colony: masks covering more than :data:`CUT_EDGE_SHARE` of
-    their image's edge (a mask covering the whole image, or none of it, counts as uncut)."""
+    """Share of the views in which the frame cuts the colony (:func:`frame_cuts`)."""
     if not masks:
         return 0.0
-    return sum(CUT_EDGE_SHARE < edge_share(mask) and mask.mean() <= WHOLE_IMAGE_SHARE for mask in masks) / len(masks)
+    return sum(frame_cuts(mask) for mask in masks) / len(masks)
 
 
 def colony_span(masks: list[np.ndarray]) -> float:
