@@ -144,6 +144,20 @@ def test_colony_points_do_not_take_a_tabular_top_for_the_ground():
     assert not found[-1500:].any()
 
 
+def test_colony_points_find_the_ground_past_a_tabular_top_that_fills_the_frame():
+    # A close-up: the plate holds most of the points, the ground only patches past its rim, far out.
+    rng = np.random.default_rng(7)
+    radius, angle = np.sqrt(rng.uniform(0, 0.25, 3000)), rng.uniform(0, 2 * np.pi, 3000)
+    plate = np.c_[radius * np.cos(angle), radius * np.sin(angle), np.full(3000, 0.2)]
+    stalk = np.c_[rng.normal(0, 0.03, (100, 2)), rng.uniform(-0.3, 0.2, 100)]
+    radius, angle = rng.uniform(0.6, 3.0, 600), rng.uniform(0, 2 * np.pi, 600)
+    ground = np.c_[radius * np.cos(angle), radius * np.sin(angle), np.full(600, -0.3)]
+    points = np.concatenate([plate, stalk, ground]) + rng.normal(0, 0.002, (3700, 3))
+    found = colony_points(points, _ring(distance=1.6))
+    assert found[:3000].mean() >= 0.99
+    assert not found[-600:].any()
+
+
 def test_colony_points_need_cameras_that_converge(scene):
     with pytest.raises(CoralmeterError, match="no cameras"):
         colony_points(scene.points, [])

@@ -203,7 +203,8 @@ def colony_points(points: np.ndarray, cameras: list[Camera]) -> np.ndarray:
     """Which sparse points lie on the colony rather than on the ground or the background.
 
     The ground is the plane (within 30° of horizontal, world +Z up) found by RANSAC that holds
-    the most points with the fewest below it; colony points lie clearly above it (by four times
+    the most points with the fewest below it, searched again beneath while many points lie below
+    it (a tabular top that fills the frame); colony points lie clearly above it (by four times
     the ground points' scatter), below the highest camera, within the radius the cameras frame
     around the point their optical axes pass nearest. Without a ground plane (a colony on a plain backdrop has few points off it) every
     point in that cylinder is colony.
@@ -651,15 +652,40 @@ def ground_plane(points: np.ndarray, cameras: list[Camera]) -> tuple[np.ndarray,
 
 
 def _ground_plane(points: np.ndarray, tolerance: float) -> tuple[np.ndarray, float, float] | None:
-    """The ground: RANSAC plane near horizontal with the most points on it and the fewest below.
+    """The ground: the lowest plane near horizontal that holds a good share of the points.
 
-    Points below count against a plane three times: the top of a tabular colony is a large
-    plane too, but the colony's stalk and the ground lie under it.
+    RANSAC (:func:`_best_plane`) finds the plane with the most points on it and the fewest below;
+    while many points (:data:`GROUND_INLIERS_MIN` of them, at least 10) still lie below it, the
+    search goes on among those alone. A tabular colony photographed close fills the frame with its
+    top, a plane that holds most of the points; the ground, a few patches seen past its rim, lies
+    under it, and three random points seldom all fall there.
 
     Shape:
         points: (N, 3).
         returns: unit normal (3,) pointing up, offset d of the plane ``n . x = d`` and the robust
         scatter (standard deviation) of the points on it; or None.
+    """
+    least = max(10, GROUND_INLIERS_MIN * len(points))
+    plane = _best_plane(points, tolerance, least)
+    while plane is not None:
+        below = points[points @ plane[0] - plane[1] < -3 * tolerance]
+        lower = _best_plane(below, tolerance, least) if len(below) >= least else None
+        if lower is None:
+            break
+        plane = lower
+    return plane
+
+
+def _best_plane(points: np.ndarray, tolerance: float, least: float) -> tuple[np.ndarray, float, float] | None:
+    """RANSAC plane near horizontal with the most points on it and the fewest below, or None.
+
+    Points below count against a plane three times: the top of a tabular colony is a large
+    plane too, but the colony's stalk and the ground lie under it. A plane with fewer than
+    ``least`` points on it is none.
+
+    Shape:
+        points: (N, 3).
+        returns: as :func:`_ground_plane`.
     """
     if len(points) < 10:
         return None
@@ -689,7 +715,7 @@ def _ground_plane(points: np.ndarray, tolerance: float) -> tuple[np.ndarray, flo
         offset = float(centroid @ normal)
     residual = points @ normal - offset
     on_plane = np.abs(residual) <= tolerance
-    if on_plane.sum() < max(10, GROUND_INLIERS_MIN * len(points)) or normal[2] < min_up:
+    if on_plane.sum() < least or normal[2] < min_up:
         return None
     return normal, offset, 1.4826 * float(np.median(np.abs(residual[on_plane])))
 
