@@ -144,18 +144,28 @@ def test_colony_points_do_not_take_a_tabular_top_for_the_ground():
     assert not found[-1500:].any()
 
 
-def test_colony_points_find_the_ground_past_a_tabular_top_that_fills_the_frame():
-    # A close-up: the plate holds most of the points, the ground only patches past its rim, far out.
+@pytest.mark.parametrize("seen", [600, 100])
+def test_colony_points_find_the_ground_past_a_tabular_top_that_fills_the_frame(seen):
+    # A close-up: the plate holds most of the points, the ground only patches past its rim, far
+    # out (16 % of the points, and 3 %: fewer than the ground's least share of them all).
     rng = np.random.default_rng(7)
     radius, angle = np.sqrt(rng.uniform(0, 0.25, 3000)), rng.uniform(0, 2 * np.pi, 3000)
     plate = np.c_[radius * np.cos(angle), radius * np.sin(angle), np.full(3000, 0.2)]
     stalk = np.c_[rng.normal(0, 0.03, (100, 2)), rng.uniform(-0.3, 0.2, 100)]
-    radius, angle = rng.uniform(0.6, 3.0, 600), rng.uniform(0, 2 * np.pi, 600)
-    ground = np.c_[radius * np.cos(angle), radius * np.sin(angle), np.full(600, -0.3)]
-    points = np.concatenate([plate, stalk, ground]) + rng.normal(0, 0.002, (3700, 3))
+    radius, angle = rng.uniform(0.6, 3.0, seen), rng.uniform(0, 2 * np.pi, seen)
+    ground = np.c_[radius * np.cos(angle), radius * np.sin(angle), np.full(seen, -0.3)]
+    points = np.concatenate([plate, stalk, ground]) + rng.normal(0, 0.002, (3100 + seen, 3))
     found = colony_points(points, _ring(distance=1.6))
     assert found[:3000].mean() >= 0.99
-    assert not found[-600:].any()
+    assert not found[-seen:].any()
+
+
+def test_stray_points_below_the_ground_leave_it_the_ground():
+    rng = np.random.default_rng(8)
+    ground = np.c_[rng.uniform(-2, 2, (1500, 2)), np.full(1500, -0.3)] + rng.normal(0, 0.002, (1500, 3))
+    stray = rng.normal([0.0, 0.0, -1.0], 0.1, (60, 3))  # some ten of them lie on any slab as thick as the ground
+    normal, offset, _ = masks.ground_plane(np.concatenate([ground, stray]), _ring())
+    assert normal[2] > 0.999 and offset == pytest.approx(-0.3, abs=0.01)
 
 
 def test_colony_points_need_cameras_that_converge(scene):

@@ -49,6 +49,9 @@ GROUND_TILT_MAX_DEG = 30.0
 """Steepest ground plane accepted, degrees from horizontal (world +Z is up)."""
 GROUND_INLIERS_MIN = 0.05
 """Least share of the points on a plane for it to be the ground."""
+GROUND_BENEATH_SHARE = 0.5
+"""Least share of the points below a plane that another plane beneath it holds for that one to be the ground
+instead (stray points below the ground lie on no plane; the ground below a tabular top holds nearly all)."""
 COLONY_MARGIN_SIGMAS = 4.0
 """Colony points lie this many times the ground points' scatter about the ground plane above it, or more..."""
 COLONY_MARGIN_MIN = 0.5
@@ -654,22 +657,22 @@ def ground_plane(points: np.ndarray, cameras: list[Camera]) -> tuple[np.ndarray,
 def _ground_plane(points: np.ndarray, tolerance: float) -> tuple[np.ndarray, float, float] | None:
     """The ground: the lowest plane near horizontal that holds a good share of the points.
 
-    RANSAC (:func:`_best_plane`) finds the plane with the most points on it and the fewest below;
-    while many points (:data:`GROUND_INLIERS_MIN` of them, at least 10) still lie below it, the
-    search goes on among those alone. A tabular colony photographed close fills the frame with its
-    top, a plane that holds most of the points; the ground, a few patches seen past its rim, lies
-    under it, and three random points seldom all fall there.
+    RANSAC (:func:`_best_plane`) finds the plane with the most points on it and the fewest below
+    (:data:`GROUND_INLIERS_MIN` of all of them on it, at least 10); while a plane holds most of
+    the points below it (:data:`GROUND_BENEATH_SHARE`, at least 10), that plane is taken instead. A
+    tabular colony photographed close fills the frame with its top, a plane that holds most of the
+    points; the ground, a few patches seen past its rim (4-22 % of the points at margins 0.6-0.8),
+    lies under it, and three random points seldom all fall there.
 
     Shape:
         points: (N, 3).
         returns: unit normal (3,) pointing up, offset d of the plane ``n . x = d`` and the robust
         scatter (standard deviation) of the points on it; or None.
     """
-    least = max(10, GROUND_INLIERS_MIN * len(points))
-    plane = _best_plane(points, tolerance, least)
+    plane = _best_plane(points, tolerance, max(10, GROUND_INLIERS_MIN * len(points)))
     while plane is not None:
         below = points[points @ plane[0] - plane[1] < -3 * tolerance]
-        lower = _best_plane(below, tolerance, least) if len(below) >= least else None
+        lower = _best_plane(below, tolerance, max(10, GROUND_BENEATH_SHARE * len(below))) if len(below) >= 10 else None
         if lower is None:
             break
         plane = lower
