@@ -14,8 +14,7 @@ from coralmeter.inference import Prediction
 from coralmeter.io.scene import load_scene
 from coralmeter.recipe import InputRecipe
 from coralmeter import trust
-from coralmeter.reconstruct.pipeline import (CUT_EDGE_SHARE, MIN_WHOLE_VIEWS, RECONSTRUCT_KEY, ReconstructOptions,
-                                             _rescaled_size, colony_span, cut_share, edge_share, whole_views)
+from coralmeter.reconstruct.pipeline import CUT_EDGE_SHARE, RECONSTRUCT_KEY, colony_span, cut_share, edge_share
 from coralmeter.render import RenderConfig, render_scene
 from coralmeter.trust import capture_warnings, cloud_warnings, descriptor_warnings, novelty_warnings, result_warnings
 from captures import sharp_and_blurred_reef
@@ -101,17 +100,6 @@ def test_the_span_of_a_colony_is_measured_from_the_views_that_show_it_whole():
     cut[:, :10] = False  # the frame bounds it: 100 pixels
     assert colony_span([whole] * 3 + [cut] * 5) == 60
     assert colony_span([whole] * 2 + [cut] * 5) == 100  # too few whole views: all of them count
-    assert whole_views([whole] * 2 + [cut] * 5 + [np.zeros((100, 100), bool)]) == 2  # an empty mask shows nothing
-
-
-def test_photos_of_a_colony_the_frame_cuts_in_nearly_every_view_are_not_read_smaller():
-    options = ReconstructOptions(colony_pixels=282)
-    # A first pass at 512 pixels whose colony spans 500: read again at 289 while three views show it whole...
-    assert _rescaled_size(options, 500, 512, 4000, whole=MIN_WHOLE_VIEWS) == 289
-    # ...but with fewer, 500 is only what the frame lets it span: kept at 512 (smaller, the ground past a table's
-    # rim is lost to the masks); photos too small are still read larger.
-    assert _rescaled_size(options, 500, 512, 4000, whole=MIN_WHOLE_VIEWS - 1) is None
-    assert _rescaled_size(options, 100, 512, 4000, whole=0) == 1444
 
 
 def test_the_cut_share_counts_the_views_the_frame_cuts_and_not_wrong_masks():

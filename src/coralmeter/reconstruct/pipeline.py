@@ -295,8 +295,14 @@ def _reconstruct(photos_dir: Path, out: Path, options: ReconstructOptions, progr
     seconds["masks"] += time.perf_counter() - mark
     _check_masks(masks, [names[i] for i in keep])
     span = colony_span(masks)
-    size = _rescaled_size(options, span, max(max(image.shape[:2]) for image in images),
-                          max(max(photo) for photo in registration.photo_sizes), whole_views(masks))
+    read_at = max(max(image.shape[:2]) for image in images)
+    size = _rescaled_size(options, span, read_at, max(max(photo) for photo in registration.photo_sizes))
+    if size is not None and size < read_at and whole_views(masks) < MIN_WHOLE_VIEWS:
+        # The colony fills the frame: read smaller, the photos would keep too little of the ground past its edge for
+        # the masks to tell it from the colony (a table's top taken for the ground).
+        logger.info("the frame cuts the colony in all but %d of %d photos, so its span of %.0f pixels is only a lower "
+                    "bound: the photos are not read smaller", whole_views(masks), len(masks), span)
+        size = None
     if size is not None:
         steps.close()
         logger.info("the colony spans %.0f pixels in the photos read at up to %d: reading them again at %d so that it spans "
@@ -414,21 +420,14 @@ def photo_texture_scale(scene: Scene) -> float | None:
         return None
 
 
-def _rescaled_size(options: ReconstructOptions, span: float, size: int, largest: int, whole: int) -> int | None:
+def _rescaled_size(options: ReconstructOptions, span: float, size: int, largest: int) -> int | None:
     """The long side to read the photos at again so that the colony spans ``options.colony_pixels``, or None to
-    keep ``size`` (the span is close enough, or the photos are too small to give it, or the frame cuts the colony in
-    all but ``whole`` views, fewer than :data:`MIN_WHOLE_VIEWS`, and the photos would be read smaller)."""
+    keep ``size`` (the span is close enough, or the photos are too small to give it)."""
     if not options.colony_pixels or not span:
         return None
     if RESCALE_BAND[0] <= span / options.colony_pixels <= RESCALE_BAND[1]:
         return None
     wanted = min(largest, max(64, round(size * options.colony_pixels / span)))
-    if wanted < size and whole < MIN_WHOLE_VIEWS:
-        # The colony fills the frame: read smaller, the photos would keep too little of the ground past its edge for
-        # the masks to tell it from the colony (a table's top taken for the ground).
-        logger.info("the frame cuts the colony in all but %d views, so its span of %.0f pixels is only a lower bound: "
-                    "the photos are not read smaller", whole, span)
-        return None
     return wanted if abs(wanted - size) > 0.05 * size else None
 
 
