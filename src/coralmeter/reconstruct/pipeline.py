@@ -45,8 +45,7 @@ CUT_VIEWS_SHARE = 0.1
 """A capture with at least this share of its views cut by the frame (:func:`cut_share`) is a close-up: ``predict``
 warns ``colony_cut``, and a model with a cut widening widens σ."""
 MIN_WHOLE_VIEWS = 3
-"""Fewest views showing the colony whole that :func:`colony_span` measures it from; with fewer, the frame bounds the
-span, which is then only a lower bound, and ``reconstruct`` does not read the photos smaller to bring it down."""
+"""Fewest views showing the colony whole that :func:`colony_span` measures it from."""
 TRAINED_SPAN = (244.0, 321.0)
 """The same, 5th to 95th percentile (``benchmarks/photo_resolution.py --spans``)."""
 RESCALE_BAND = (0.8, 1.25)
@@ -295,14 +294,8 @@ def _reconstruct(photos_dir: Path, out: Path, options: ReconstructOptions, progr
     seconds["masks"] += time.perf_counter() - mark
     _check_masks(masks, [names[i] for i in keep])
     span = colony_span(masks)
-    read_at = max(max(image.shape[:2]) for image in images)
-    size = _rescaled_size(options, span, read_at, max(max(photo) for photo in registration.photo_sizes))
-    if size is not None and size < read_at and whole_views(masks) < MIN_WHOLE_VIEWS:
-        # The colony fills the frame: read smaller, the photos would keep too little of the ground past its edge for
-        # the masks to tell it from the colony (a table's top taken for the ground).
-        logger.info("the frame cuts the colony in all but %d of %d photos, so its span of %.0f pixels is only a lower "
-                    "bound: the photos are not read smaller", whole_views(masks), len(masks), span)
-        size = None
+    size = _rescaled_size(options, span, max(max(image.shape[:2]) for image in images),
+                          max(max(photo) for photo in registration.photo_sizes))
     if size is not None:
         steps.close()
         logger.info("the colony spans %.0f pixels in the photos read at up to %d: reading them again at %d so that it spans "
@@ -388,22 +381,13 @@ def colony_span(masks: list[np.ndarray]) -> float:
     bounding box (0 when no mask shows it). Views in which the frame cuts the colony (:func:`edge_share` above
     :data:`CUT_EDGE_SHARE`) are left out while :data:`MIN_WHOLE_VIEWS` others show it whole: the frame, not the
     colony, bounds their masks."""
-    whole = _whole(masks)
+    whole = [mask for mask in masks if edge_share(mask) <= CUT_EDGE_SHARE]
     spans = []
     for mask in whole if len(whole) >= MIN_WHOLE_VIEWS else masks:
         rows, columns = np.nonzero(np.any(mask, axis=1))[0], np.nonzero(np.any(mask, axis=0))[0]
         if len(rows):
             spans.append(max(rows[-1] - rows[0], columns[-1] - columns[0]) + 1)
     return float(np.median(spans)) if spans else 0.0
-
-
-def whole_views(masks: list[np.ndarray]) -> int:
-    """How many views show the colony whole: some of it, and at most :data:`CUT_EDGE_SHARE` of the image's edge."""
-    return len(_whole(masks))
-
-
-def _whole(masks: list[np.ndarray]) -> list[np.ndarray]:
-    return [mask for mask in masks if mask.any() and edge_share(mask) <= CUT_EDGE_SHARE]
 
 
 def photo_texture_scale(scene: Scene) -> float | None:
