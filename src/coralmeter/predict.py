@@ -37,7 +37,9 @@ class ScenePrediction:
     photos: dict | None = None
     """For photos: ``{"found", "used", "scene", "colony_pixels"}`` (photos in the folder, photos registered, the scene
     written, the pixels the colony spans in them as read) and ``"first_pass"`` when they were read again at another
-    size (``{"max_image_size", "colony_pixels", "asked", "seconds"}``)."""
+    size (``{"max_image_size", "colony_pixels", "asked", "mask_area", "seconds"}``, with ``"read_again"``, the other
+    reading's ``{"max_image_size", "colony_pixels", "mask_area"}``, when its masks disagreed and the photos were read
+    at the first pass's size after all)."""
     novelty: dict | None = None
     """With a model calibrated for unlike inputs: ``{"descriptor_distance", "views", "widening"}``
     (how far the input lies from the training corals, and the factor σ was widened by)."""
@@ -165,6 +167,10 @@ def format_table(prediction: ScenePrediction) -> str:
         spans = "" if photos.get("colony_pixels") is None else f"; the colony spans {photos['colony_pixels']:.0f} pixels in them"
         again = "" if not first else (f", read again after a first pass at up to {first['max_image_size']} pixels, "
                                       f"where it spanned {first['colony_pixels']:.0f}")
+        if first and "read_again" in first:
+            other = first["read_again"]
+            again = (f", read at the first pass's size after all: read at up to {other['max_image_size']} pixels, "
+                     f"their masks covered {other['mask_area']:.0%} of each photo against {first['mask_area']:.0%}")
         lines.append(f"(reconstructed from {photos['used']} of {photos['found']} photos into {photos['scene']}{spans}{again})")
     lines += [f"warning ({w['code']}): {w['message']}" for w in prediction.warnings]
     return "\n".join(lines)

@@ -16,8 +16,8 @@ from coralmeter.predict import ScenePrediction, format_table
 from coralmeter.recipe import capture_kind
 from coralmeter.reconstruct.photos import export_photos
 from coralmeter.reconstruct.pipeline import (
-    COLONY_PIXELS, RECONSTRUCT_KEY, ReconstructOptions, colony_span, default_scene_dir, is_photo_folder, reconstruct,
-    register_photos,
+    COLONY_PIXELS, PASSES_MASK_RATIO, RECONSTRUCT_KEY, ReconstructOptions, colony_span, default_scene_dir,
+    is_photo_folder, reconstruct, register_photos,
 )
 from coralmeter.reconstruct.sfm import SfmOptions, pose_errors
 from coralmeter.render import RenderConfig, render_scene
@@ -109,6 +109,39 @@ def test_photos_are_read_again_at_the_size_at_which_the_colony_spans_the_pixels_
                                                  "colony_pixels": again["photo_scale"]["colony_pixels"],
                                                  "first_pass": first}))
     assert f"read again after a first pass at up to 160 pixels, where it spanned {first['colony_pixels']:.0f}" in table
+
+
+def test_photos_whose_masks_read_again_lose_the_colony_are_read_at_the_first_pass_size(rendered, sfm_scene, tmp_path,
+                                                                                       monkeypatch):
+    from coralmeter.reconstruct import masks as masks_module
+
+    _, report = sfm_scene
+    full = report["photo_scale"]["colony_pixels"]  # at the photos' own 320×240
+    made = masks_module.auto_masks
+
+    def losing(images, *args, **kwargs):
+        found, mask_report = made(images, *args, **kwargs)
+        if max(images[0].shape[:2]) < 320:  # read smaller, the masks keep a sliver of the colony
+            found = [mask & (np.arange(mask.shape[0]) % 8 == 0)[:, None] for mask in found]
+        return found, mask_report
+
+    monkeypatch.setattr(masks_module, "auto_masks", losing)
+    out = tmp_path / "scene"
+    again = reconstruct(rendered / "photos", out, ReconstructOptions(target="aruco:4x4:3cm", stereo="fast",
+                                                                     colony_pixels=full / 2))
+    first = again["photo_scale"]["first_pass"]
+    assert first["max_image_size"] == 512 and first["read_again"]["max_image_size"] == pytest.approx(160, abs=8)
+    assert first["read_again"]["mask_area"] < first["mask_area"] / PASSES_MASK_RATIO
+    scene = load_scene(out)
+    assert (scene.frames[0].camera.width, scene.frames[0].camera.height) == (320, 240)
+    assert again["photo_scale"]["colony_pixels"] == pytest.approx(full, rel=0.05)
+    assert again["masks"]["area_fraction"] == pytest.approx(report["masks"]["area_fraction"], rel=0.05)
+    table = format_table(ScenePrediction(volume=1.0, volume_std=0.1, surface_area=2.0, surface_area_std=0.2,
+                                         units="normalized", extractor="depth", n_points=10, checkpoint="m.pt",
+                                         photos={"found": 20, "used": 20, "scene": str(out),
+                                                 "colony_pixels": again["photo_scale"]["colony_pixels"],
+                                                 "first_pass": first}))
+    assert "read at the first pass's size after all: read at up to" in table
 
 
 def test_sift_on_photos_doubled_finds_several_times_the_points_and_poses_no_better(rendered):

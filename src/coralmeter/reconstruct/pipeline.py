@@ -51,6 +51,10 @@ TRAINED_SPAN = (244.0, 321.0)
 RESCALE_BAND = (0.8, 1.25)
 """A first pass whose colony spans within these factors of ``colony_pixels`` is kept; beyond, the photos are read
 again at the size that brings it to ``colony_pixels``."""
+PASSES_MASK_RATIO = 2.0
+"""The masks of photos read again at another size cover within this factor of the first pass's (the median share of
+a photo); beyond, that reading lost the colony and the photos are read at the first pass's size: a tabular colony
+that fills the frame, read smaller, leaves too little of the ground past its rim to be told from its top."""
 
 GROUND_SHARE_FOR_MASKS = 0.2
 """On a natural background, at least this share of SfM's points must lie on a ground plane..."""
@@ -294,6 +298,7 @@ def _reconstruct(photos_dir: Path, out: Path, options: ReconstructOptions, progr
     seconds["masks"] += time.perf_counter() - mark
     _check_masks(masks, [names[i] for i in keep])
     span = colony_span(masks)
+    mask_area = float(np.median([mask.mean() for mask in masks]))
     size = _rescaled_size(options, span, max(max(image.shape[:2]) for image in images),
                           max(max(photo) for photo in registration.photo_sizes))
     if size is not None:
@@ -301,9 +306,20 @@ def _reconstruct(photos_dir: Path, out: Path, options: ReconstructOptions, progr
         logger.info("the colony spans %.0f pixels in the photos read at up to %d: reading them again at %d so that it spans "
                     "about %.0f (--colony-pixels)", span, options.max_image_size, size, options.colony_pixels)
         first = {"max_image_size": options.max_image_size, "colony_pixels": span, "asked": options.colony_pixels,
-                 "seconds": time.perf_counter() - started}
+                 "mask_area": mask_area, "seconds": time.perf_counter() - started}
         return _reconstruct(photos_dir, out, replace(options, max_image_size=size, colony_pixels=0), progress, scratch,
                             first_pass=first)
+    if first_pass is not None and "read_again" not in first_pass and not (
+            1 / PASSES_MASK_RATIO <= mask_area / max(first_pass["mask_area"], 1e-9) <= PASSES_MASK_RATIO):
+        steps.close()
+        logger.warning("read at up to %d pixels, the photos' masks cover %.0f %% of each (median), read at up to %d "
+                       "%.0f %%: one reading lost the colony or took in the ground round it, so they are read at %d, "
+                       "the first pass's size, after all", options.max_image_size, 100 * mask_area,
+                       first_pass["max_image_size"], 100 * first_pass["mask_area"], first_pass["max_image_size"])
+        again = {"max_image_size": options.max_image_size, "colony_pixels": span, "mask_area": mask_area}
+        first = {**first_pass, "read_again": again, "seconds": time.perf_counter() - started + first_pass["seconds"]}
+        return _reconstruct(photos_dir, out, replace(options, max_image_size=first_pass["max_image_size"]), progress,
+                            scratch, first_pass=first)
     report["photo_scale"] = {"colony_pixels": span, **({"first_pass": first_pass} if first_pass else {})}
     report["steps"].append("masks")
     steps.update()
