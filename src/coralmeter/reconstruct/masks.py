@@ -206,8 +206,8 @@ def colony_points(points: np.ndarray, cameras: list[Camera]) -> np.ndarray:
     """Which sparse points lie on the colony rather than on the ground or the background.
 
     The ground is the plane (within 30° of horizontal, world +Z up) found by RANSAC that holds
-    the most points with the fewest below it, searched again beneath while many points lie below
-    it (a tabular top that fills the frame); colony points lie clearly above it (by four times
+    the most points with the fewest below it, or a plane beneath it that holds most of the points
+    below it (a tabular top that fills the frame hides all but patches of the floor); colony points lie clearly above it (by four times
     the ground points' scatter), below the highest camera, within the radius the cameras frame
     around the point their optical axes pass nearest. Without a ground plane (a colony on a plain backdrop has few points off it) every
     point in that cylinder is colony.
