@@ -160,6 +160,12 @@ def test_a_photo_scene_whose_colony_spans_other_pixels_than_the_training_photos_
     larger = differs((span / 3, span / 2))
     assert len(larger) == 1 and f"spans {span:.0f} pixels" in larger[0] and "seen larger as smaller" in larger[0]
     assert "--colony-pixels 282" in larger[0]
+    # read at that size because, read smaller, the masks lost the colony: rereading would not help
+    photos = dataclasses.replace(scene, meta={RECONSTRUCT_KEY: {"photo_scale": {"first_pass": {"read_again": {
+        "max_image_size": 282, "colony_pixels": span / 2, "mask_area": 0.05}}}}})
+    kept = differs((span / 3, span / 2))
+    assert "read at 282 pixels, their masks lost the colony" in kept[0] and "--colony-pixels" not in kept[0]
+    photos = dataclasses.replace(scene, meta={RECONSTRUCT_KEY: {}})
     smaller = differs((span * 2, span * 3))
     assert f"only {span:.0f} pixels" in smaller[0] and "photograph the colony larger" in smaller[0]
     # a scene made elsewhere, or read by a rendered-depth model, is not compared

@@ -147,10 +147,14 @@ def _photo_span(scene: Scene, span: float) -> list[WarningEntry]:
     if low / SPAN_MARGIN <= span <= high * SPAN_MARGIN:
         return []
     if span > high:
+        read_again = scene.meta[RECONSTRUCT_KEY].get("photo_scale", {}).get("first_pass", {}).get("read_again")
+        advice = (f"reconstruct the photos again with --colony-pixels {COLONY_PIXELS:g} (the default)" if not read_again
+                  else f"read at {read_again['max_image_size']} pixels, their masks lost the colony (a colony that fills "
+                       "the frame hides the ground round it), so they were read larger; step back so that the whole "
+                       "colony fits in every photo")
         return [warning("capture_differs", f"the colony spans {span:.0f} pixels in the scene's photos, against "
                                            f"{low:.0f}-{high:.0f} in the photo model's training photos: every step "
-                                           "works in pixels, and the model reads a colony seen larger as smaller; "
-                                           f"reconstruct the photos again with --colony-pixels {COLONY_PIXELS:g} (the default)")]
+                                           f"works in pixels, and the model reads a colony seen larger as smaller; {advice}")]
     return [warning("capture_differs", f"the colony spans only {span:.0f} pixels in the scene's photos, against "
                                        f"{low:.0f}-{high:.0f} in the photo model's training photos: expect larger "
                                        "errors; photograph the colony larger in the frame, or give larger photos")]
