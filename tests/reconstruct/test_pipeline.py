@@ -241,6 +241,27 @@ def test_refusals_are_one_line_and_leave_nothing_behind(rendered, tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".a.")]
 
 
+def test_photos_without_the_marker_are_refused_before_the_cameras_are_sought(rendered, tmp_path, monkeypatch):
+    import coralmeter.reconstruct.pipeline as pipeline
+
+    def no_sfm(*args, **kwargs):
+        raise AssertionError("SfM ran")
+
+    monkeypatch.setattr(pipeline, "_cameras", no_sfm)
+    with pytest.raises(CoralmeterError, match="found in 0 of 20 photos before the cameras were sought"):
+        reconstruct(rendered / "photos", tmp_path / "a", ReconstructOptions(target="aruco:6x6:3cm"))
+    # Read too small to show the marker, the photos are searched again at their full size before any refusal.
+    from coralmeter.reconstruct.photos import read_photos
+    from coralmeter.reconstruct.scale import parse_target, require_marker
+
+    small = ReconstructOptions(target="aruco:4x4:3cm", max_image_size=64, colony_pixels=0)
+    with pytest.raises(CoralmeterError, match="found in [01] of 20"):
+        require_marker(pipeline._load_photos(read_photos(rendered / "photos"), small)[0], parse_target(small.target))
+    with pytest.raises(AssertionError, match="SfM ran"):
+        reconstruct(rendered / "photos", tmp_path / "a", small)
+    assert not (tmp_path / "a").exists()
+
+
 def test_a_scene_that_stereo_finds_no_depth_in_is_refused_with_what_to_do(tmp_path, monkeypatch):
     from coralmeter.io.scene import write_transforms
     from coralmeter.reconstruct import pipeline

@@ -16,6 +16,7 @@ from coralmeter.io.scene import Camera
 from coralmeter.reconstruct.pipeline import ReconstructOptions
 from coralmeter.reconstruct.scale import (
     TargetSpec, camera_pixels, marker_regions, marker_scale, parse_target, points_scale, read_scale_points,
+    require_marker,
 )
 from coralmeter.render.cameras import look_at
 
@@ -179,6 +180,33 @@ def test_marker_scale_needs_two_views(two_markers):
     with pytest.raises(CoralmeterError, match="found in 1 of 3 photos") as info:
         marker_scale([images[0], blank, blank], cameras[:3], parse_target("aruco:4x4:5cm"))
     assert "\n" not in str(info.value)
+
+
+def test_require_marker_refuses_photos_that_frame_the_marker_out_before_the_cameras(two_markers):
+    images, _, _ = two_markers
+    blank = np.full_like(images[0], 128)
+    assert require_marker([blank, images[1], images[2]], parse_target("aruco:4x4:5cm")) == 2
+    with pytest.raises(CoralmeterError, match="found in 1 of 3 photos before the cameras were sought") as info:
+        require_marker([images[0], blank, blank], parse_target("aruco:4x4:5cm"))
+    assert "\n" not in str(info.value)
+    with pytest.raises(CoralmeterError, match="found in 0 of 6 photos"):
+        require_marker(images, parse_target("aruco:6x6:5cm"))
+
+
+def test_require_marker_searches_the_full_size_photos_where_the_shrunk_ones_hide_it(two_markers):
+    images, _, _ = two_markers
+    small = [cv2.resize(image, (40, 30), interpolation=cv2.INTER_AREA) for image in images[:3]]
+    spec = parse_target("aruco:4x4:5cm")
+    with pytest.raises(CoralmeterError, match="found in 0 of 3"):
+        require_marker(small, spec)
+    asked = []
+
+    def full_size(index):
+        asked.append(index)
+        return images[index]
+
+    assert require_marker(small, spec, full_size) == 2
+    assert asked == [0, 1]  # no more photos read at full size than it takes to find two
 
 
 def test_marker_scale_ignores_other_dictionaries(two_markers):

@@ -218,6 +218,12 @@ def register_photos(photos: str | Path, options: ReconstructOptions | None = Non
 
         scale_points = read_scale_points(options.scale_points, dict(zip(names, photo_sizes)), folder=photos_dir)
     images, intrinsics = _load_photos(listed, options)
+    if options.target is not None:
+        # Looked for now: a capture that framed the marker out is refused before SfM and stereo, not after.
+        from coralmeter.reconstruct.scale import parse_target, require_marker
+
+        shrunk = any(max(image.shape[:2]) < max(size) for image, size in zip(images, photo_sizes))
+        require_marker(images, parse_target(options.target), (lambda index: listed[index].load()) if shrunk else None)
     seconds = {"read": time.perf_counter() - started}
     mark = time.perf_counter()
     masks, mask_report = _given_or_backdrop_masks(photos_dir, listed, images, options)

@@ -22,6 +22,7 @@ import logging
 import math
 import re
 from collections import defaultdict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -141,9 +142,7 @@ def marker_scale(images: list[np.ndarray], cameras: list[Camera], spec: TargetSp
             for index in range(4):
                 observations[(marker_id, index)].append((view, uv[index]))
     if len(seen_in) < 2:
-        raise CoralmeterError(f"the {spec.dictionary} ArUco marker was found in {len(seen_in)} of {len(images)} photos: "
-                              "it must be seen in at least 2; photograph it flat, whole and in focus from several sides "
-                              "or give the colony's size instead")
+        raise CoralmeterError(_too_few_marker_photos(spec, len(seen_in), len(images)))
     projections = [_projection_matrix(camera) for camera in cameras]
     points: dict[tuple[int, int], np.ndarray] = {}
     residuals = []
@@ -179,6 +178,48 @@ def marker_scale(images: list[np.ndarray], cameras: list[Camera], spec: TargetSp
                 len(edges), len(seen_in), side_units, spread, float(np.sqrt(np.mean(np.square(residuals)))))
     return ScaleEstimate(unit_cm=spec.side_cm / side_units, side_units=side_units, views=len(seen_in),
                          markers=len(edges), spread=spread)
+
+
+def _too_few_marker_photos(spec: TargetSpec, seen: int, photos: int, when: str = "") -> str:
+    return (f"the {spec.dictionary} ArUco marker was found in {seen} of {photos} photos{when}: it must be seen in at "
+            "least 2; photograph it flat, whole and in focus from several sides or give the colony's size instead")
+
+
+def require_marker(images: list[np.ndarray], spec: TargetSpec, full_size: Callable[[int], np.ndarray] | None = None) -> int:
+    """Refuse photos in fewer than 2 of which a marker of ``spec.dictionary`` is seen, before the cameras are sought.
+
+    :func:`marker_scale` needs the marker in 2 registered photos or more; a capture that framed it
+    out is refused here in seconds rather than after structure from motion and stereo.
+
+    Args:
+        images: the photos as they are read (perhaps scaled down).
+        spec: the marker's dictionary and printed side.
+        full_size: photo index -> the photo at its full size, to search again where the photos as
+            read show the marker too small to be found; None = search only ``images``.
+
+    Returns:
+        How many photos show the marker (counting stops at 2 where the full-size photos were searched).
+
+    Raises:
+        CoralmeterError: when fewer than 2 photos show the marker.
+        MissingExtraError: without OpenCV.
+    """
+    cv2 = _cv2()
+    detector = _detector(cv2, spec)
+
+    def shows(image: np.ndarray) -> bool:
+        ids = _detect_raw(cv2, detector, image)[1]
+        return ids is not None and len(ids) > 0
+
+    seen = [shows(image) for image in images]
+    if sum(seen) < 2 and full_size is not None:
+        for index in (index for index, found in enumerate(seen) if not found):
+            seen[index] = shows(full_size(index))
+            if sum(seen) >= 2:
+                break
+    if sum(seen) < 2:
+        raise CoralmeterError(_too_few_marker_photos(spec, sum(seen), len(images), " before the cameras were sought"))
+    return sum(seen)
 
 
 def _cv2():
