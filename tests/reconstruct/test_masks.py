@@ -16,7 +16,7 @@ import trimesh
 from coralmeter.errors import CoralmeterError, MissingExtraError
 from coralmeter.io.scene import Camera, load_scene
 from coralmeter.reconstruct import masks
-from coralmeter.reconstruct.masks import auto_masks, backdrop_mask, colony_points, grabcut_mask
+from coralmeter.reconstruct.masks import auto_masks, backdrop_mask, colony_points, fill_pinholes, grabcut_mask
 from coralmeter.render import RenderConfig, render_scene
 from coralmeter.render.cameras import look_at
 
@@ -243,6 +243,43 @@ def test_auto_masks_picks_the_method_per_photo_and_reports(scene, seabed):
     scores = [iou(mask, truth) for mask, truth in zip(found, scene.truths)]
     # the seabed's photos have no points on the seabed to seed its background (only the border)
     assert min(scores[0], scores[2]) >= 0.85 and min(scores[1], scores[3]) >= 0.8
+
+
+def _disk(radius: int, size: int = 128) -> np.ndarray:
+    v, u = np.mgrid[:size, :size]
+    return (u - size / 2 + 0.5) ** 2 + (v - size / 2 + 0.5) ** 2 <= radius**2
+
+
+def test_fill_pinholes_closes_pinholes_and_keeps_gaps_and_the_border():
+    disk = _disk(40)
+    holed = disk.copy()
+    for v, u in np.random.default_rng(0).integers(34, 94, (8, 2)):  # one-pixel holes, 0.02 % of the mask each
+        holed[v, u] = False
+    filled, count = fill_pinholes(holed)
+    np.testing.assert_array_equal(filled, disk)
+    assert count == (disk & ~holed).sum()
+    gap = disk.copy()
+    gap[54:74, 54:74] = False  # a fan's gap: 400 pixels, 8 % of the mask
+    np.testing.assert_array_equal(fill_pinholes(gap)[0], gap)
+    cut = disk.copy()
+    cut[:, :70] = False  # background that reaches the image's border is no hole
+    cut[60, 80] = False
+    assert fill_pinholes(cut)[0][60, 80] and not fill_pinholes(cut)[0][60, 10]
+    assert fill_pinholes(np.zeros((8, 8), dtype=bool))[1] == 0
+
+
+def test_auto_masks_have_no_pinholes(monkeypatch):
+    holed = _disk(40)
+    holed[50, 60] = holed[70, 66] = False  # what a finely textured colony leaves in GrabCut's or the backdrop's mask
+    monkeypatch.setattr(masks, "backdrop_mask", lambda image: (holed.copy(), {}))
+    photos = [np.zeros((128, 128, 3), dtype=np.uint8)] * 2
+    found, report = auto_masks(photos)
+    assert all(mask[50, 60] and mask[70, 66] for mask in found)
+    assert report["pinholes_filled"] == 4
+    card = np.zeros((128, 128), dtype=bool)
+    card[48:53, 58:63] = True  # a marker's card is never colony, filled or not
+    found, _ = auto_masks(photos, exclude=[card, None])
+    assert not found[0][50, 60] and found[1][50, 60]
 
 
 def test_auto_masks_flag_suspicious_masks(scene):

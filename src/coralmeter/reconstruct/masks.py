@@ -21,6 +21,7 @@ import logging
 from typing import Any
 
 import numpy as np
+from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from coralmeter.errors import CoralmeterError, MissingExtraError
@@ -435,6 +436,32 @@ def _outside(pixels: np.ndarray, exclude: np.ndarray) -> np.ndarray:
     return pixels[~finite | ~exclude[row, column]]
 
 
+PINHOLE_SHARE = 1e-3
+"""Holes in a mask of at most this share of its area are colony (BENCHMARKS.md, "0.30.0")."""
+
+
+def fill_pinholes(mask: np.ndarray, share: float = PINHOLE_SHARE) -> tuple[np.ndarray, int]:
+    """The mask with its holes of at most ``share`` of its area filled, and how many were.
+
+    GrabCut leaves pixels of a finely textured colony photographed from near as background
+    inside its mask (0.3–2 per mille of the mask each, several a photo). The silhouette
+    descriptors' distance transform takes each for an edge and reads a massive colony's parts
+    half as wide. Holes are background the mask encloses (not touching the image's border);
+    larger ones — a fan's gaps, water between branches — are kept.
+
+    Shape:
+        mask: (H, W) bool; returns: (H, W) bool.
+    """
+    mask = np.asarray(mask, dtype=bool)
+    holes, count = ndimage.label(ndimage.binary_fill_holes(mask) & ~mask)
+    if not count:
+        return mask, 0
+    sizes = np.bincount(holes.ravel(), minlength=count + 1)
+    small = sizes <= share * mask.sum()
+    small[0] = False
+    return mask | small[holes], int(small.sum())
+
+
 def auto_masks(images: list[np.ndarray], cameras: list[Camera] | None = None,
                points: np.ndarray | None = None,
                exclude: list[np.ndarray | None] | None = None) -> tuple[list[np.ndarray], dict[str, Any]]:
@@ -461,7 +488,8 @@ def auto_masks(images: list[np.ndarray], cameras: list[Camera] | None = None,
         ``area_fraction`` per photo, ``suspicious`` (photos whose mask is empty, full, or of an
         area far from the median mask's, each ``{"photo", "area_fraction", "reason"}``),
         ``backdrop_rejected`` (``{"photo", "reason"}`` for backdrop masks the points
-        contradicted) and, with points, ``colony_points`` (how many lie on the colony) and
+        contradicted), ``pinholes_filled`` (holes :func:`fill_pinholes` filled, over all photos) and, with points,
+        ``colony_points`` (how many lie on the colony) and
         ``ground_agreement_photos`` (GrabCut photos the ground plane's agreement spoke in: those
         with a ground plane and a near neighbour).
 
@@ -502,9 +530,15 @@ def auto_masks(images: list[np.ndarray], cameras: list[Camera] | None = None,
             agreeing += found is not None and bool(found[0].any() or found[1].any())
             card = None if exclude is None else exclude[index]
             masks[index] = grabcut_mask(images[index], *seeds.project(cameras[index]), exclude=card, agreement=found)
+    filled = 0
+    for index, mask in enumerate(masks):
+        card = None if exclude is None else exclude[index]
+        mask, count = fill_pinholes(mask)
+        masks[index] = mask if card is None else mask & ~card
+        filled += count
     areas = [float(mask.mean()) for mask in masks]
     report: dict[str, Any] = {"method": methods, "area_fraction": areas, "suspicious": _suspicious(areas),
-                              "backdrop_rejected": rejected}
+                              "backdrop_rejected": rejected, "pinholes_filled": filled}
     if seeds is not None:
         report["colony_points"] = len(seeds.colony)
         report["ground_agreement_photos"] = agreeing
