@@ -74,7 +74,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--by-form", action="store_true", help="one more row per growth form of each set")
     parser.add_argument("--width", action="store_true",
-                        help="also the median half-width of the intervals, 1.645σ/μ in % (how wide a coverage costs)")
+                        help="also the median half-width of the intervals, 1.645σ/μ in %% (how wide a coverage costs)")
     parser.add_argument("--warning", nargs="*", default=[], metavar="CODE",
                         help="also the share of corals given each of these warnings, per model")
     parser.add_argument("--pool", nargs="*", default=[], metavar="NAME=SET,SET",
