@@ -23,7 +23,7 @@ from coralmeter.errors import CoralmeterError
 from coralmeter.io.dataset import Dataset
 from coralmeter.reconstruct.photos import export_photos, read_photos
 from coralmeter.reconstruct.pipeline import ReconstructOptions, _load_photos
-from coralmeter.reconstruct.scale import _cv2, _detect_raw, _detector, parse_target, require_marker
+from coralmeter.reconstruct.scale import marker_regions, parse_target, require_marker
 
 
 def main() -> None:
@@ -33,8 +33,6 @@ def main() -> None:
     args = parser.parse_args()
     spec = parse_target(args.target)
     options = ReconstructOptions(target=args.target)
-    cv2 = _cv2()
-    detector = _detector(cv2, spec)
     print("| dataset | captures | photos showing the marker, median (range) | refused before SfM | search seconds, median (max) |")
     print("|---|---|---|---|---|")
     for root in args.datasets:
@@ -51,7 +49,7 @@ def main() -> None:
                 except CoralmeterError:
                     refused += 1
                 seconds.append(time.perf_counter() - started)
-                shown.append(sum(len(_detect_raw(cv2, detector, image)[0]) > 0 for image in images))
+                shown.append(sum(region is not None for region in marker_regions(images, spec)))
         print(f"| {root.name} | {len(shown)} | {np.median(shown):.0f} ({min(shown)}–{max(shown)}) | {refused} | "
               f"{np.median(seconds):.2f} ({max(seconds):.2f}) |", flush=True)
 

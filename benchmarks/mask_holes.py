@@ -3,7 +3,7 @@
     python benchmarks/mask_holes.py /work/data/pz_m1.05_rec /work/data/pz_m0.8_rec /work/data/pz_m0.6_rec
 
 A hole is background a mask encloses (not touching the image's border); a pinhole one of at most
-`reconstruct.masks.PINHOLE_SHARE` of its mask, which the masks of 0.30.0 on fill. Prints one Markdown row a
+`reconstruct.masks.PINHOLE_SHARE` of its mask, which the masks of 0.30.0 on fill (`fill_pinholes`). Prints one Markdown row a
 dataset and growth form: holes a photo, pinholes a photo, and the pinholes' share of the mask (per mille).
 """
 
@@ -18,7 +18,7 @@ from scipy import ndimage
 
 from coralmeter.io.dataset import Dataset
 from coralmeter.io.scene import load_scene
-from coralmeter.reconstruct.masks import PINHOLE_SHARE
+from coralmeter.reconstruct.masks import fill_pinholes
 
 
 def main() -> None:
@@ -35,10 +35,9 @@ def main() -> None:
                 continue
             for frame in load_scene(scene_dir).frames:
                 mask = frame.load_mask()
-                holes, count = ndimage.label(ndimage.binary_fill_holes(mask) & ~mask)
-                sizes = np.bincount(holes.ravel(), minlength=count + 1)[1:]
-                small = sizes[sizes <= PINHOLE_SHARE * mask.sum()]
-                rows[record.morphology].append((count, len(small), 1000 * small.sum() / max(1, mask.sum())))
+                count = ndimage.label(ndimage.binary_fill_holes(mask) & ~mask)[1]
+                filled, pinholes = fill_pinholes(mask)
+                rows[record.morphology].append((count, pinholes, 1000 * (filled.sum() - mask.sum()) / max(1, mask.sum())))
         for form in [*sorted(rows), "all"]:
             values = np.array([row for key in (sorted(rows) if form == "all" else [form]) for row in rows[key]])
             print(f"| {root.name} | {form} | {len(values)} | {values[:, 0].mean():.1f} | {values[:, 1].mean():.1f} | "

@@ -204,17 +204,10 @@ def require_marker(images: list[np.ndarray], spec: TargetSpec, full_size: Callab
         CoralmeterError: when fewer than 2 photos show the marker.
         MissingExtraError: without OpenCV.
     """
-    cv2 = _cv2()
-    detector = _detector(cv2, spec)
-
-    def shows(image: np.ndarray) -> bool:
-        ids = _detect_raw(cv2, detector, image)[1]
-        return ids is not None and len(ids) > 0
-
-    seen = [shows(image) for image in images]
+    seen = [region is not None for region in marker_regions(images, spec)]
     if sum(seen) < 2 and full_size is not None:
         for index in (index for index, found in enumerate(seen) if not found):
-            seen[index] = shows(full_size(index))
+            seen[index] = marker_regions([full_size(index)], spec)[0] is not None
             if sum(seen) >= 2:
                 break
     if sum(seen) < 2:
