@@ -16,7 +16,7 @@ from coralmeter.inputs import Z_90
 from coralmeter.models.descriptors import model_descriptors
 from coralmeter.models.regressor import build_regressor
 from coralmeter.models.settings import ModelSettings
-from coralmeter.novelty import (FAR_DISAGREEMENT, FEATURES, CalibrationRow, EmbeddingReference, Novelty, coverage,
+from coralmeter.novelty import (FAR_DISAGREEMENT, FEATURES, RANGE_SLACK, STANDARD_CLIP, CalibrationRow, EmbeddingReference, Novelty, coverage,
                                 disagreement, fit_alarm_widening, fit_blur_widening, fit_cut_widening, fit_shape_alarm,
                                 fit_widening, one_sidedness)
 from coralmeter.recipe import InputRecipe
@@ -41,6 +41,41 @@ def test_a_training_like_input_has_no_novelty_and_a_far_one_has_much():
     assert novelty.features(np.zeros(6), views=60)[1] == 0.0
     assert novelty.features(np.zeros(6), views=30, one_sided=0.92)[2] == pytest.approx(0.92)
     assert novelty.features(np.zeros(6), views=30, forced=True)[3] == 1.0
+
+
+def test_out_of_range_is_beyond_the_reference_corals_range_and_open_where_they_reach_the_clip():
+    reference = _reference()
+    reference[:, 5] = np.linspace(-STANDARD_CLIP - 3.0, 0.0, len(reference))  # the reference reaches the clip below
+    novelty = Novelty.from_reference(reference, trained_views=30)
+    low, high = novelty.reference.min(axis=0), novelty.reference.max(axis=0)
+    slack = RANGE_SLACK * (high - low)
+    assert novelty.out_of_range(np.zeros(6)) == 0 and novelty.out_of_range(low) == novelty.out_of_range(high) == 0
+    assert novelty.out_of_range(low - 0.9 * slack) == 0
+    beyond = np.zeros(6)
+    beyond[:3] = high[:3] + 1.1 * slack[:3]
+    beyond[3] = low[3] - 1.1 * slack[3]
+    assert novelty.out_of_range(beyond) == 4
+    # many σ below where the reference corals reached the clip is within their range; above them it is not
+    assert novelty.out_of_range(np.array([0, 0, 0, 0, 0, -50.0])) == 0
+    assert novelty.out_of_range(np.array([0, 0, 0, 0, 0, 1.1 * slack[5]])) == 1
+
+
+def test_predict_counts_out_of_range_against_the_reference_not_the_clamp():
+    model = _widened(_model())
+    cloud = _cloud(seed=99)
+    standard = standardised_descriptors(model, model_descriptors(SETTINGS, cloud))
+    # a standardisation made on other corals: the reference corals lie far out, and so does this one, alike
+    shift = np.zeros_like(standard)
+    shift[0] = 8.0
+    model.network.descriptor_mean -= torch.as_tensor(shift * model.network.descriptor_std.numpy())
+    moved = standardised_descriptors(model, model_descriptors(SETTINGS, cloud))
+    assert moved[0] == pytest.approx(standard[0] + 8.0, abs=1e-4)
+    assert model.network.descriptors_out_of_range(torch.from_numpy(model_descriptors(SETTINGS, cloud))) >= 1
+    model.novelty = Novelty.from_reference(model.novelty.reference + shift, trained_views=30)
+    assert predict_cloud(model, cloud).descriptors_out_of_range == 0
+    # and without a reference, the clamp's ±5 σ still counts
+    model.novelty = None
+    assert predict_cloud(model, cloud).descriptors_out_of_range >= 1
 
 
 def test_one_sidedness_tells_a_ring_from_an_arc():
@@ -346,6 +381,9 @@ def test_the_shipped_photo_model_carries_a_shape_alarm_of_its_own():
     # widened where the alarm is raised, as far as Infinigen colonies given as photos beyond it needed (0.24.0)
     assert photos.novelty.alarm_widening["volume"] > 1.0 and photos.novelty.alarm_widening["surface_area"] > 1.0
     assert photos.novelty.second_opinion is None and photos.second is None
+    # fine-tuned from default.pt, it standardises descriptors as that model does: a quarter of its own training
+    # corals lie beyond ±5 σ there, so out_of_range is counted against their range instead (0.31.0)
+    assert (np.abs(photos.novelty.reference) > 5).any(axis=1).mean() > 0.2
     # σ of volume widened for blurred photos, fitted on 28 fresh colonies photographed blurred (0.27.0)
     assert photos.novelty.blur_widening["volume"] > 1.2 and photos.novelty.blur_widening["surface_area"] == 1.0
     assert photos.novelty.blur_range[0] == 0.9 and photos.novelty.blur_range[1] > 1.3

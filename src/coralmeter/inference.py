@@ -218,7 +218,7 @@ class Prediction:
     surface_area_std: float
     n_points: int
     descriptors_out_of_range: int = 0
-    """How many of the cloud's descriptors lie beyond the training range (where the model clamps them)."""
+    """How many of the cloud's descriptors lie beyond the training range (`descriptors_out_of_range`)."""
     n_descriptors: int = 0
     novelty: dict[str, Any] | None = None
     """With a σ widening: ``{"descriptor_distance", "embedding_distance", "views", "one_sided", "extractor_forced", "widening": {target: factor},
@@ -240,6 +240,19 @@ def standardised_descriptors(model: LoadedModel, descriptors: np.ndarray) -> np.
     """Descriptors in training standard deviations (as the heads see them, before clamping)."""
     network = model.network
     return ((torch.as_tensor(descriptors) - network.descriptor_mean) / network.descriptor_std).numpy()
+
+
+def descriptors_out_of_range(model: LoadedModel, descriptors: np.ndarray) -> int:
+    """How many of a cloud's descriptors lie beyond the model's training range: beyond the range its reference
+    corals span (its own training corals, :meth:`Novelty.out_of_range`) where it carries them, else beyond the
+    ±``DESCRIPTOR_CLAMP`` training σ at which its heads clamp them.
+
+    A fine-tuned model keeps the standardisation of the model it started from, so its own training corals may lie
+    many σ out (a quarter of the photo model's do): only the reference tells what it learnt from.
+    """
+    if model.novelty is not None and model.novelty.reference.shape[-1] == descriptors.shape[-1]:
+        return model.novelty.out_of_range(standardised_descriptors(model, descriptors))
+    return model.network.descriptors_out_of_range(torch.from_numpy(descriptors))
 
 
 def scene_texture_scale(scene: Scene | None) -> float | None:
@@ -303,7 +316,7 @@ def predict_cloud(model: LoadedModel, cloud: PointCloud, passes: int = 8, seed: 
     descriptors = model_descriptors(model.settings, cloud, scene, cache)
     outside = 0
     if descriptors is not None:
-        outside = model.network.descriptors_out_of_range(torch.from_numpy(descriptors))
+        outside = descriptors_out_of_range(model, descriptors)
         descriptors = torch.from_numpy(np.repeat(descriptors[None], passes, axis=0))
     outputs, head_inputs = model.network(torch.from_numpy(batch), descriptors, with_features=True)
     embedding = np.concatenate([head_inputs[t].double().mean(dim=0).numpy() for t in TARGETS])

@@ -88,6 +88,9 @@ EMBEDDING_AXES = 32
 """Leading principal axes of the training embeddings that the embedding distance is taken along."""
 STANDARD_CLIP = 10.0
 """Standardised descriptors are clipped to ± this many training σ before distances are taken."""
+RANGE_SLACK = 0.1
+"""A descriptor lies beyond the training range when it passes the reference corals' least or largest value by more
+than this share of their span (a side at which the reference reaches :data:`STANDARD_CLIP` has no bound)."""
 WIDENED_WARNING = 1.5
 """σ widened by more than this factor raises the ``unfamiliar`` warning."""
 SHAPE_ALARM_QUANTILE = 0.95
@@ -232,6 +235,20 @@ class Novelty:
             raise CoralmeterError(f"a reference set needs more than {K_NEIGHBOURS} corals, got {len(standardised)}")
         return cls(reference=standardised, typical=_typical_distance(standardised), trained_views=int(trained_views),
                    trained_one_sided=float(trained_one_sided))
+
+    def out_of_range(self, standardised: np.ndarray) -> int:
+        """How many descriptors lie beyond the range of the reference corals' (:data:`RANGE_SLACK`).
+
+        The reference corals are the model's own training corals, so a value they reached is one the
+        network learnt from, even where its standardisation (made on another training set, for a
+        fine-tuned model) puts it many σ out.
+        """
+        low, high = self.reference.min(axis=0), self.reference.max(axis=0)
+        slack = RANGE_SLACK * (high - low)
+        value = np.asarray(standardised, dtype=np.float32).reshape(-1)
+        below = (value < low - slack) & (low > -STANDARD_CLIP)
+        above = (value > high + slack) & (high < STANDARD_CLIP)
+        return int(np.sum(below | above))
 
     def descriptor_distance(self, standardised: np.ndarray) -> float:
         """Mean distance to the nearest reference corals, in units of :attr:`typical`."""

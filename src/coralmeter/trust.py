@@ -14,7 +14,7 @@ Each warning is ``{"code": ..., "message": ...}`` with a stable short code:
 | ``recipe_mismatch`` | the cloud was extracted with other options than the training clouds |
 | ``capture_differs`` | the scene was captured otherwise than the training scenes (render settings; for photos, a colony spanning other pixels than in the training photos, or photos blurrier than any of them) |
 | ``points_filtered`` | most points were dropped as outliers before the colony's size was measured |
-| ``out_of_range`` | descriptors of the capture lie beyond the training set's range (clamped at ±5σ) |
+| ``out_of_range`` | descriptors of the capture lie beyond the range of the model's training corals (``inference.descriptors_out_of_range``) |
 | ``unfamiliar`` | the input is far from the training corals (descriptors, views, a second model's disagreement), so σ was widened more than ×1.5 (apart from the shape alarm's widening) |
 | ``beyond_calibration`` | the input lies farther from the training corals than any calibration coral did: σ widened only as far as calibrated, and may be too small |
 | ``unfamiliar_shape`` | captured like the training scenes, yet what the network makes of the colony lies farther from its training corals than 95 % of the calibration corals captured so: μ and σ may both be wrong |
