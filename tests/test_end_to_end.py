@@ -189,6 +189,42 @@ def test_fine_tuning_starts_from_the_given_weights(small_dataset, tmp_path):
     assert all(torch.equal(start[name], end[name]) for name in start if "running" not in name and "batches" not in name)
     with pytest.raises(CoralmeterError, match="of other settings than this preset's model"):
         train(small_dataset, tmp_path / "other", preset("cpu"), progress=False, init_weights=first.weights)
+    with pytest.raises(CoralmeterError, match="--restandardise .* give --init-weights"):
+        train(small_dataset, tmp_path / "fresh", config, progress=False, restandardise=True)
+
+
+def test_a_restandardised_fine_tune_standardises_on_its_own_training_set(small_dataset, tmp_path):
+    import json
+
+    import numpy as np
+    import torch
+
+    from coralmeter.inference import load_model
+
+    config = preset("tiny")  # it reads descriptors
+    config.max_epochs = 1
+    first = train(small_dataset, tmp_path / "first", config, progress=False)
+    start = load_model(first.weights).network
+    # standardised as if on other inputs, so that this training set's statistics differ from the start's
+    start.set_descriptor_stats(start.descriptor_mean + 3 * start.descriptor_std, 2 * start.descriptor_std)
+    moved = tmp_path / "moved.pt"
+    data = torch.load(first.weights, map_location="cpu", weights_only=False)
+    data["state_dict"] = {**data["state_dict"], "descriptor_mean": start.descriptor_mean.clone(),
+                          "descriptor_std": start.descriptor_std.clone()}
+    torch.save(data, moved)
+    config.lr = 0.0
+    config.weight_decay = 0.0
+    kept = load_model(train(small_dataset, tmp_path / "kept", config, progress=False, init_weights=moved).weights)
+    own = load_model(train(small_dataset, tmp_path / "own", config, progress=False, init_weights=moved,
+                           restandardise=True).weights)
+    assert torch.equal(kept.network.descriptor_mean, start.descriptor_mean)
+    assert not torch.allclose(own.network.descriptor_mean, start.descriptor_mean)
+    fresh = load_model(first.weights).network  # standardised on this training set when trained from scratch
+    assert torch.allclose(own.network.descriptor_mean, fresh.descriptor_mean)
+    assert torch.allclose(own.network.descriptor_std, fresh.descriptor_std)
+    assert json.loads((tmp_path / "own" / "config.json").read_text())["restandardise"] is True
+    first_layer = own.network.descriptor_mlps["volume"][0].weight
+    assert not np.allclose(first_layer.detach().numpy(), kept.network.descriptor_mlps["volume"][0].weight.detach().numpy())
 
 
 @pytest.mark.slow

@@ -128,7 +128,7 @@ def _train_command(chosen: str) -> Callable[..., None]:
     """``train`` with the values of the preset named on the command line as its defaults."""
 
     def train(dataset: Path, out: Path, config, resume: Optional[Path] = None,
-              train_ids: Optional[Path] = None, init_weights: Optional[Path] = None) -> None:
+              train_ids: Optional[Path] = None, init_weights: Optional[Path] = None, restandardise: bool = False) -> None:
         """Train the volume and area regressors (PyTorch Lightning); best checkpoint, calibrated σ, weights.pt.
 
         The defaults below are the chosen preset's: 'coralmeter train --preset paper --help' lists
@@ -142,19 +142,23 @@ def _train_command(chosen: str) -> Callable[..., None]:
             train_ids: a text file of coral ids (one a line) to train on instead of the whole train split; an id
                 listed n times is drawn n times an epoch (oversampling a source).
             init_weights: start from this model's weights (fine-tuning; same preset), e.g. the shipped default.pt.
+            restandardise: with --init-weights, standardise the descriptors on this dataset's train split instead of
+                as the starting model did (its first descriptor layers changed to match, so it starts from the same
+                function): for a fine-tune on inputs of another kind, e.g. photo-path clouds.
         """
         from coralmeter.train import train as run_training
 
         ids = _read_ids(train_ids) if train_ids else None
-        result = run_training(dataset, out, config, resume=resume, train_ids=ids, init_weights=init_weights)
+        result = run_training(dataset, out, config, resume=resume, train_ids=ids, init_weights=init_weights,
+                              restandardise=restandardise)
         print(f"best checkpoint {result.best_checkpoint}\nweights {result.weights}\n"
               f"σ calibration {json.dumps(result.calibration)}\n{result.seconds / 60:.1f} min")
 
     train.__annotations__ = {**train.__annotations__, "dataset": Path, "out": Path,
                              "config": Annotated[TrainConfig, tyro.conf.OmitArgPrefixes, Flat],
                              "resume": Optional[Path], "train_ids": Optional[Path], "init_weights": Optional[Path],
-                             "return": None}
-    train.__defaults__ = (preset(chosen), None, None, None)
+                             "restandardise": bool, "return": None}
+    train.__defaults__ = (preset(chosen), None, None, None, False)
     return train
 
 

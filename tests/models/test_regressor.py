@@ -104,3 +104,24 @@ def test_regressor_needs_the_descriptors_it_was_built_for():
     model = CoralRegressor("dgcnn", SMALL, n_descriptors=3)
     with pytest.raises(ValueError, match="needs \\(B, 3\\) descriptors"):
         model(torch.rand(1, 12, 4))
+
+
+def test_restandardising_keeps_the_function_where_neither_standardisation_clamps():
+    torch.manual_seed(0)
+    model = CoralRegressor("dgcnn", SMALL, n_descriptors=3, descriptor_dim=4).eval()
+    model.set_descriptor_stats(torch.tensor([0.0, 1.0, -2.0]), torch.tensor([1.0, 0.5, 0.1]))
+    x = torch.rand(2, 12, 4)
+    inside = torch.tensor([[0.3, 1.2, -2.1], [-0.5, 0.8, -1.9]])  # within ±5 σ of both
+    clamped = torch.tensor([[0.3, 1.2, -3.0]])  # -10 σ before, -1 σ after
+    before = model(x, inside)
+    before_clamped = model(x[:1], clamped)
+    model.restandardise(torch.tensor([0.1, 1.1, -2.5]), torch.tensor([0.8, 0.6, 0.5]))
+    assert torch.allclose(model.descriptor_mean, torch.tensor([0.1, 1.1, -2.5]))
+    assert torch.allclose(model.descriptor_std, torch.tensor([0.8, 0.6, 0.5]))
+    after = model(x, inside)
+    for target in before:
+        assert torch.allclose(before[target][0], after[target][0], rtol=1e-5)
+        assert torch.allclose(before[target][1], after[target][1], rtol=1e-5, atol=1e-5)
+    # a descriptor the old statistics clamped now reaches the network as it is
+    assert not torch.allclose(before_clamped["volume"][0], model(x[:1], clamped)["volume"][0])
+    assert model.descriptors_out_of_range(clamped[0]) == 0

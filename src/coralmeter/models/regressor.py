@@ -121,6 +121,26 @@ class CoralRegressor(nn.Module):
         self.descriptor_mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
         self.descriptor_std.copy_(torch.as_tensor(std, dtype=torch.float32).clamp_min(1e-3))
 
+    @torch.no_grad()
+    def restandardise(self, mean: Tensor, std: Tensor) -> None:
+        """Standardise descriptors with new statistics, the first layer of every descriptor MLP changed to match.
+
+        A descriptor that lies within ±``DESCRIPTOR_CLAMP`` of the old statistics and of the new gives the same
+        output as before; one that the old statistics clamped now reaches the network as it is (up to the clamp of
+        the new). So a model fine-tuned on other inputs can standardise them on its own training set without
+        starting from another function.
+        """
+        new_mean = torch.as_tensor(mean, dtype=torch.float32)
+        new_std = torch.as_tensor(std, dtype=torch.float32).clamp_min(1e-3)
+        # (x - m) / s = a (x - m') / s' + b with a = s' / s, b = (m' - m) / s
+        scale = new_std / self.descriptor_std
+        shift = (new_mean - self.descriptor_mean) / self.descriptor_std
+        for mlp in self.descriptor_mlps.values():
+            first = mlp[0]
+            first.bias.add_(first.weight @ shift)
+            first.weight.mul_(scale[None, :])
+        self.set_descriptor_stats(new_mean, new_std)
+
     def descriptors_out_of_range(self, descriptors: Tensor) -> int:
         """How many descriptor values lie beyond ±``DESCRIPTOR_CLAMP`` training σ (where they are clamped).
 

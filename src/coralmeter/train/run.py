@@ -55,7 +55,7 @@ def collate(items: list[dict[str, Any]]) -> dict[str, Any]:
 
 def train(dataset_root: str | Path, out: str | Path, config: TrainConfig, resume: str | Path | None = None,
           progress: bool = True, train_ids: list[str] | None = None,
-          init_weights: str | Path | None = None) -> TrainResult:
+          init_weights: str | Path | None = None, restandardise: bool = False) -> TrainResult:
     """Train on the ``train`` split, early-stop on ``val``, calibrate σ on ``val``.
 
     The input recipe is read off the training and validation clouds and scenes (which must
@@ -73,6 +73,9 @@ def train(dataset_root: str | Path, out: str | Path, config: TrainConfig, resume
         init_weights: start from this model's weights (.pt or .ckpt of the same architecture),
             e.g. to fine-tune the rendered-depth model on a smaller photo-path set; its
             descriptor normalisation and target prior come with it.
+        restandardise: with ``init_weights``, standardise the descriptors on this training set instead, the
+            starting model's first descriptor layers changed to match (``CoralRegressor.restandardise``): its
+            function is kept for every input that neither standardisation clamps.
     """
     started = time.time()
     # Lightning's start-up banners (accelerator, tips) are noise beside the progress bar.
@@ -84,7 +87,12 @@ def train(dataset_root: str | Path, out: str | Path, config: TrainConfig, resume
     if out.exists() and not out.is_dir():
         raise CoralmeterError(f"--out {out} is a file: give a folder for the run")
     out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "config.json", {"dataset": str(dataset_root), **config.to_dict()})
+    if restandardise and init_weights is None:
+        raise CoralmeterError("--restandardise changes the standardisation of --init-weights' model: give "
+                              "--init-weights (a model trained from scratch standardises on its own training set)")
+    write_json(out / "config.json", {"dataset": str(dataset_root), **config.to_dict(),
+                                     **({"init_weights": str(init_weights), "restandardise": restandardise}
+                                        if init_weights is not None else {})})
     seed_everything(config.seed)
     train_set = CoralPointDataset(dataset_root, "train", config.extractor, config.sampling, augment=config.augment,
                                   seed=config.seed, ids=train_ids, model=config.model, progress=progress)
@@ -102,6 +110,11 @@ def train(dataset_root: str | Path, out: str | Path, config: TrainConfig, resume
                          None if stats is None else [stats[0].tolist(), stats[1].tolist()])
     if init_weights is not None:
         _load_initial_weights(module, init_weights, config)
+        if restandardise:
+            if stats is None:
+                raise CoralmeterError(f"--restandardise: the model of --init-weights {init_weights} reads no descriptors")
+            module.model.restandardise(torch.as_tensor(stats[0]), torch.as_tensor(stats[1]))
+            log.info("descriptors standardised on %s's train split", dataset_root)
     train_loader = DataLoader(train_set, batch_size=config.batch_size, shuffle=True, collate_fn=collate,
                               num_workers=config.num_workers, drop_last=len(train_set) > config.batch_size)
     val_loader = DataLoader(val_set, batch_size=config.batch_size, collate_fn=collate, num_workers=config.num_workers)
