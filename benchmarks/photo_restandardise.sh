@@ -13,8 +13,8 @@
 # DATA/prs_train_rec; the two fine-tunes (photo_finetune.sh's settings: 20 epochs from default.pt) are
 # DATA/run_prs_start and DATA/run_prs_own. EVAL_SETS (NAME=DATASET, extracted photo-path datasets; default: the
 # close-up benchmark's DATA/pz_m*_rec) are predicted by both (uncalibrated σ: only μ is compared) into
-# DATA/gen_prs, and each set's errors are paired. Resumable. On 2 cores: generate ~3 min, render ~23 min,
-# reconstruct ~40 min, extract ~5 min, each fine-tune ~8 min.
+# DATA/gen_prs, and each set's errors are paired. Resumable. On 2 cores beside the tests: generate ~3 min, render ~21 min,
+# reconstruct ~20 min, extract ~4 min, the fine-tunes 10.5 and 3.5 min (the first computes the descriptors).
 source "$(dirname "$0")/photo_common.sh" "$@"
 COUNT=${2:-168}
 shift $(( $# < 2 ? $# : 2 ))
