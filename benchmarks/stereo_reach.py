@@ -45,9 +45,10 @@ def colony_row(source: Dataset, reconstructed: Dataset, coral_id: str) -> list[s
     rec_dir = reconstructed.scene_dir(coral_id)
     if not (rec_dir / "transforms.json").is_file():
         return None
-    truth = {Path(frame.image_path).stem: frame for frame in load_scene(source.scene_dir(coral_id)).frames}
+    true_scene, rec_scene = load_scene(source.scene_dir(coral_id)), load_scene(rec_dir)
+    truth = {Path(frame.image_path).stem: frame for frame in true_scene.frames}
     views = []
-    for frame in load_scene(rec_dir).frames:
+    for frame in rec_scene.frames:
         true_frame = truth[Path(frame.image_path).stem]
         true_depth = true_frame.load_depth()
         height = np.full(true_depth.shape, np.nan)
@@ -74,9 +75,9 @@ def colony_row(source: Dataset, reconstructed: Dataset, coral_id: str) -> list[s
             by_border[k] += pixels.sum(), (pixels & reached).sum()
     share = lambda counts: "–" if counts[0] == 0 else f"{counts[1] / counts[0]:.2f}"  # noqa: E731
     total = by_height.sum(axis=0)
-    cameras = [frame.camera for frame in load_scene(source.scene_dir(coral_id)).frames]
+    cameras = [frame.camera for frame in true_scene.frames]
     framed = _framed_height(trimesh.load(source.mesh_path(coral_id), force="mesh"), cameras)
-    report = load_scene(rec_dir).meta.get("coralmeter_reconstruct", {}).get("masks", {})
+    report = rec_scene.meta.get("coralmeter_reconstruct", {}).get("masks", {})
     agreeing = report.get("ground_agreement_photos")
     return [coral_id, share(total), " ".join(share(c) for c in by_height), " ".join(share(c) for c in masked),
             " / ".join(share(c) for c in by_border), f"{framed:.2f}", "–" if agreeing is None else str(agreeing)]
