@@ -20,9 +20,7 @@ lists r per coral. Corals without a cloud are left out.
 from __future__ import annotations
 
 import argparse
-import csv
 import dataclasses
-import json
 import os
 from pathlib import Path
 
@@ -31,35 +29,19 @@ import numpy as np
 from coralmeter.extract.base import PointCloud
 from coralmeter.io.atomic import write_text
 from coralmeter.io.dataset import Dataset
-
-
-def camera_centres(transforms: Path) -> dict[str, np.ndarray]:
-    """Camera centres of a scene by photo stem."""
-    frames = json.loads(transforms.read_text())["frames"]
-    return {Path(frame["file_path"]).stem: np.asarray(frame["transform_matrix"], dtype=np.float64)[:3, 3]
-            for frame in frames}
-
-
-def similarity_scale(source: np.ndarray, target: np.ndarray) -> float:
-    """Scale k of the similarity target ≈ k R source + t that fits best (least squares, Umeyama 1991).
-
-    Shape:
-        source, target: (N, 3), N ≥ 3.
-    """
-    a, b = source - source.mean(axis=0), target - target.mean(axis=0)
-    u, s, vt = np.linalg.svd(b.T @ a)
-    s[-1] *= np.sign(np.linalg.det(u @ vt))
-    return float(s.sum() / (a**2).sum())
+from coralmeter.io.scene import load_scene
+from coralmeter.reconstruct.sfm import similarity_between
 
 
 def box_ratio(rendered_scene: Path, scene: Path, cloud: PointCloud) -> float:
     """The cloud's box over the mesh's (1 in the render's units)."""
-    true, found = camera_centres(rendered_scene / "transforms.json"), camera_centres(scene / "transforms.json")
-    shared = sorted(set(true) & set(found))
-    if len(shared) < 3:
+    true = {frame.image_path.stem: frame.camera for frame in load_scene(rendered_scene).frames}
+    pairs = [(frame.camera, true[frame.image_path.stem]) for frame in load_scene(scene).frames
+             if frame.image_path.stem in true]
+    if len(pairs) < 3:
         raise SystemExit(f"{scene}: fewer than 3 photos named as in {rendered_scene}; cannot put its cloud in the "
                          "render's units")
-    scale = similarity_scale(np.stack([found[k] for k in shared]), np.stack([true[k] for k in shared]))
+    scale, _, _, _ = similarity_between([found for found, _ in pairs], [given for _, given in pairs])
     return scale * cloud.scale
 
 

@@ -29,14 +29,8 @@ for spec in "$@"; do
     box_sets+=("$name=$DATA/box_$name")
     mesh_sets+=("$name=$reconstructed")
 done
-for arm in start box; do
-    train_set=$DATA/prs_train_rec
-    [ "$arm" = box ] && train_set=$DATA/box_prs_train
-    if [ ! -f "$DATA/run_prs_$arm/weights.pt" ]; then
-        $CM train --dataset "$train_set" --preset cpu --init-weights src/coralmeter/weights/default.pt \
-            --lr 0.0005 --t-max 20 --max-epochs 20 --patience 6 --max-time-minutes 30 --out "$DATA/run_prs_$arm"
-    fi
-done
+finetune_from_default "$DATA/prs_train_rec" "$DATA/run_prs_start" 30
+finetune_from_default "$DATA/box_prs_train" "$DATA/run_prs_box" 30
 models=(mesh="$DATA/run_prs_start/weights.pt" box="$DATA/run_prs_box/weights.pt" shipped=src/coralmeter/weights/photos.pt)
 $PY benchmarks/generalisation.py --out "$DATA/gen_box" --width --model "${models[@]}" --sets "${box_sets[@]}"
 $PY benchmarks/generalisation.py --out "$DATA/gen_box_mesh" --width --model "${models[@]}" --sets "${mesh_sets[@]}"

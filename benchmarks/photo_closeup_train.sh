@@ -43,27 +43,7 @@ if [ ! -f "$twin/corals.csv" ]; then
 fi
 $PY benchmarks/merge_datasets.py "$DATA/prs_twice" "$DATA/prs_train_rec" "$twin"
 $PY benchmarks/merge_datasets.py "$DATA/prs_close" "$DATA/prs_train_rec" "${near}_rec"
-for arm in whole close; do
-    set_name=prs_twice
-    [ "$arm" = close ] && set_name=prs_close
-    if [ ! -f "$DATA/run_prs_$arm${TAG:-}/weights.pt" ]; then
-        $CM train --dataset "$DATA/$set_name" --preset cpu --init-weights src/coralmeter/weights/default.pt \
-            --lr 0.0005 --t-max 20 --max-epochs 20 --patience "${PATIENCE:-6}" --max-time-minutes 40 \
-            --out "$DATA/run_prs_$arm${TAG:-}"
-    fi
-done
-sets=("$@")
-if [ ${#sets[@]} -eq 0 ]; then
-    for margin in 1.05 0.8 0.6; do
-        [ -d "$DATA/pz_m${margin}_rec" ] && sets+=("m$margin=$DATA/pz_m${margin}_rec")
-    done
-fi
-[ ${#sets[@]} -gt 0 ] || { echo "no evaluation sets: run benchmarks/photo_closeup.sh $DATA first, or name some" >&2; exit 2; }
-gen="$DATA/gen_prs_close${TAG:-}"
-$PY benchmarks/generalisation.py --out "$gen" --model whole="$DATA/run_prs_whole${TAG:-}/weights.pt" \
-    close="$DATA/run_prs_close${TAG:-}/weights.pt" --sets "${sets[@]}"
-for spec in "${sets[@]}"; do
-    name=${spec%%=*}
-    echo "## $name"
-    $PY benchmarks/photo_resolution.py --compare whole="$gen/whole/$name" close="$gen/close/$name"
-done
+finetune_from_default "$DATA/prs_twice" "$DATA/run_prs_whole${TAG:-}" 40
+finetune_from_default "$DATA/prs_close" "$DATA/run_prs_close${TAG:-}" 40
+compare_models "$DATA/gen_prs_close${TAG:-}" whole="$DATA/run_prs_whole${TAG:-}/weights.pt" \
+    close="$DATA/run_prs_close${TAG:-}/weights.pt" "$@"

@@ -24,26 +24,6 @@ FORMS=(branching corymbose tabular massive columnar foliose fan)
 $CM render --dataset "$DATA/prs_train" "${photo_like[@]}" --background mixed
 $CM reconstruct-dataset --source "$DATA/prs_train" --out "$DATA/prs_train_rec" --stereo fast --sfm-share 0.2 --workers 2
 $CM extract --dataset "$DATA/prs_train_rec" --extractor depth --workers 2
-for arm in start own; do
-    if [ ! -f "$DATA/run_prs_$arm/weights.pt" ]; then
-        extra=()
-        [ "$arm" = own ] && extra=(--restandardise)
-        $CM train --dataset "$DATA/prs_train_rec" --preset cpu --init-weights src/coralmeter/weights/default.pt \
-            --lr 0.0005 --t-max 20 --max-epochs 20 --patience 6 --max-time-minutes 30 "${extra[@]}" \
-            --out "$DATA/run_prs_$arm"
-    fi
-done
-sets=("$@")
-if [ ${#sets[@]} -eq 0 ]; then
-    for margin in 1.05 0.8 0.6; do
-        [ -d "$DATA/pz_m${margin}_rec" ] && sets+=("m$margin=$DATA/pz_m${margin}_rec")
-    done
-fi
-[ ${#sets[@]} -gt 0 ] || { echo "no evaluation sets: run benchmarks/photo_closeup.sh $DATA first, or name some" >&2; exit 2; }
-$PY benchmarks/generalisation.py --out "$DATA/gen_prs" --model start="$DATA/run_prs_start/weights.pt" \
-    own="$DATA/run_prs_own/weights.pt" --sets "${sets[@]}"
-for spec in "${sets[@]}"; do
-    name=${spec%%=*}
-    echo "## $name"
-    $PY benchmarks/photo_resolution.py --compare start="$DATA/gen_prs/start/$name" own="$DATA/gen_prs/own/$name"
-done
+finetune_from_default "$DATA/prs_train_rec" "$DATA/run_prs_start" 30
+finetune_from_default "$DATA/prs_train_rec" "$DATA/run_prs_own" 30 --restandardise
+compare_models "$DATA/gen_prs" start="$DATA/run_prs_start/weights.pt" own="$DATA/run_prs_own/weights.pt" "$@"

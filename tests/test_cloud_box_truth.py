@@ -1,6 +1,5 @@
 """benchmarks/cloud_box_truth.py: a photo-path dataset's truth put in its clouds' own units."""
 
-import json
 import subprocess
 import sys
 from pathlib import Path
@@ -9,6 +8,7 @@ import numpy as np
 
 from coralmeter.extract.base import PointCloud
 from coralmeter.io.dataset import CoralRecord, Dataset
+from coralmeter.io.scene import Camera, write_transforms
 
 SCRIPT = Path(__file__).parents[1] / "benchmarks" / "cloud_box_truth.py"
 
@@ -19,14 +19,14 @@ def _rotation(rng: np.random.Generator) -> np.ndarray:
     return q if np.linalg.det(q) > 0 else -q
 
 
-def _write_scene(folder: Path, centres: dict[str, np.ndarray]) -> None:
-    frames = []
-    for stem, centre in centres.items():
+def _write_scene(folder: Path, centres: dict[str, np.ndarray], rotation: np.ndarray) -> None:
+    cameras = []
+    for centre in centres.values():
         matrix = np.eye(4)
-        matrix[:3, 3] = centre
-        frames.append({"file_path": f"images/{stem}.png", "transform_matrix": matrix.tolist()})
+        matrix[:3, :3], matrix[:3, 3] = rotation, centre
+        cameras.append(Camera(width=64, height=48, fl_x=60.0, fl_y=60.0, cx=32.0, cy=24.0, camera_to_world=matrix))
     folder.mkdir(parents=True, exist_ok=True)
-    (folder / "transforms.json").write_text(json.dumps({"frames": frames}))
+    write_transforms(folder, [{"file_path": f"images/{stem}.png"} for stem in centres], cameras)
 
 
 def test_truth_is_put_in_the_units_of_each_clouds_own_box(tmp_path):
@@ -40,10 +40,10 @@ def test_truth_is_put_in_the_units_of_each_clouds_own_box(tmp_path):
         records.append(CoralRecord(id=cid, morphology="massive", seed=index, volume=0.2, surface_area=3.0,
                                    extent_x=1.0, extent_y=1.0, extent_z=1.0, source="procedural", split="test"))
         true = {f"{k:03d}": rng.normal(size=3) * 3 for k in range(8)}
-        _write_scene(rendered.scene_dir(cid), true)
+        _write_scene(rendered.scene_dir(cid), true, np.eye(3))
         rotation, shift = (np.eye(3), np.zeros(3)) if sfm_units == 1.0 else (_rotation(rng), rng.normal(size=3))
         found = {stem: sfm_units * rotation @ centre + shift for stem, centre in list(true.items())[1:]}
-        _write_scene(reconstructed.scene_dir(cid), found)
+        _write_scene(reconstructed.scene_dir(cid), found, rotation)
         points = rng.uniform(-0.5, 0.5, size=(50, 3)) * cloud_scale
         PointCloud(points=points, confidence=np.ones(50), centre=np.zeros(3), scale=cloud_scale).save(
             reconstructed.points_path(cid, "depth"))
