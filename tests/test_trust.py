@@ -144,6 +144,26 @@ def test_photos_that_did_not_register_are_named(scene_dir):
     assert capture_warnings(photos, InputRecipe(capture="photos"), needs_masks=False) == []
 
 
+@pytest.mark.parametrize(("check", "code", "says"), [
+    ({"factor": 1.002, "spread": [0.998, 1.003], "given_px": 500.0, "mismatch": False, "agree": True,
+      "refitted": False}, None, None),
+    ({"factor": 1.314, "spread": [0.988, 1.004], "given_px": 509.0, "mismatch": True, "agree": True,
+      "refitted": True}, "focal_refitted", "(509 px at the size the photos were read) did not fit them: bundle "
+                                           "adjustment moved it ×1.31, and the cameras use that"),
+    ({"factor": 1.314, "spread": [0.988, 1.004], "given_px": 509.0, "mismatch": True, "agree": True,
+      "refitted": False}, "focal_mismatch", "kept as given (--sfm.no-refit-focal)"),
+    ({"factor": 1.2, "spread": [0.9, 1.1], "given_px": 509.0, "mismatch": True, "agree": False,
+      "refitted": False}, "focal_mismatch", "moved unlike (from ×1.08 to ×1.32)"),
+])
+def test_a_focal_length_that_did_not_fit_the_photos_is_named(scene_dir, check, code, says):
+    scene = load_scene(scene_dir)
+    photos = dataclasses.replace(scene, meta={RECONSTRUCT_KEY: {"photos": 12, "used": 12, "cameras": {"focal": check}}})
+    warnings = capture_warnings(photos, InputRecipe(capture="photos"), needs_masks=False)
+    assert _codes(warnings) == ([code] if code else [])
+    if says:
+        assert says in warnings[0]["message"]
+
+
 def test_a_photo_scene_whose_colony_spans_other_pixels_than_the_training_photos_is_capture_differs(scene_dir,
                                                                                                     monkeypatch):
     """The photo model reads a colony seen larger or smaller, in pixels, than in its training photos otherwise."""

@@ -6,6 +6,8 @@ Each warning is ``{"code": ..., "message": ...}`` with a stable short code:
 |---|---|
 | ``few_views`` | fewer than half the views of the model's training scenes (photographs: fewer than 12) |
 | ``views_unregistered`` | some of the photos a scene was reconstructed from did not register: the colony is measured from the others |
+| ``focal_refitted`` | the photos' known focal length (EXIF, ``--focal-px``, ``--intrinsics``) did not fit them, and structure from motion refitted it (an in-air focal length under water behind a flat port is 1.33 times too short) |
+| ``focal_mismatch`` | the photos' known focal length did not fit them and was kept (``--sfm.no-refit-focal``, or the photos' own focal lengths moved unlike): shapes come out stretched or flattened |
 | ``masks_empty`` | some views' masks show no coral |
 | ``mask_full`` | some masks cover the whole image: the colony is cut by the frame, or the mask is wrong |
 | ``colony_cut`` | in a tenth or more of the views the colony runs off the frame (its mask covers more than 2 % of the image's edge): the model learnt from colonies seen whole |
@@ -37,6 +39,7 @@ from coralmeter.novelty import WIDENED_WARNING
 from coralmeter.io.scene import Scene
 from coralmeter.reconstruct.pipeline import (COLONY_PIXELS, CUT_VIEWS_SHARE, RECONSTRUCT_KEY, TRAINED_SPAN,
                                              WHOLE_IMAGE_SHARE, colony_span, frame_cuts, photo_texture_scale)
+from coralmeter.reconstruct.sfm import FOCAL_CAUSE
 from coralmeter.recipe import InputRecipe, capture_kind
 
 MIN_VIEWS = 3
@@ -95,6 +98,7 @@ def capture_warnings(scene: Scene, recipe: InputRecipe, needs_masks: bool) -> li
     elif trained is None and views < PHOTO_FEW_VIEWS:
         found.append(warning("few_views", f"{views} views: fewer than {PHOTO_FEW_VIEWS} leave much of the colony unseen"))
     found += _unregistered(scene)
+    found += _focal(scene)
     if needs_masks and all(frame.mask_path is not None for frame in scene.frames):
         empty, full, cut, areas, masks = [], [], [], {}, []
         for index, frame in enumerate(scene.frames):
@@ -189,6 +193,27 @@ def _unregistered(scene: Scene) -> list[WarningEntry]:
     return [warning("views_unregistered", f"{given - used} of the {given} photos did not register{named}: the colony "
                                           f"is measured from the other {used}, and the sides only they saw are missing; "
                                           "photograph it again with more overlap between neighbouring photos")]
+
+
+def _focal(scene: Scene) -> list[WarningEntry]:
+    """``focal_refitted`` or ``focal_mismatch`` for a scene whose photos' known focal length bundle adjustment moved
+    (``reconstruct.sfm.check_focal``)."""
+    report = scene.meta.get(RECONSTRUCT_KEY)
+    check = report.get("cameras", {}).get("focal") if isinstance(report, dict) else None
+    if not isinstance(check, dict) or not check.get("mismatch"):
+        return []
+    factor, given = float(check["factor"]), check.get("given_px")
+    stated = f" ({given:.0f} px at the size the photos were read)" if isinstance(given, (int, float)) else ""
+    if check.get("refitted"):
+        return [warning("focal_refitted", f"the photos' focal length{stated} did not fit them: bundle adjustment moved "
+                                          f"it ×{factor:.2f}, and the cameras use that ({FOCAL_CAUSE}); if the photos "
+                                          "were not taken under water, check the camera's EXIF, or give --focal-px")]
+    why = ("kept as given (--sfm.no-refit-focal)" if check.get("agree")
+           else "kept, for the photos' own focal lengths moved unlike (from "
+                f"×{factor * check['spread'][0]:.2f} to ×{factor * check['spread'][1]:.2f})")
+    return [warning("focal_mismatch", f"the photos' focal length{stated} does not fit them: bundle adjustment moves it "
+                                      f"×{factor:.2f}, but it was {why}: the colony comes out stretched or flattened, "
+                                      "and every number with it; give the right --focal-px, or --intrinsics")]
 
 
 def cloud_warnings(cloud: PointCloud) -> list[WarningEntry]:

@@ -7,6 +7,7 @@ import shutil
 
 import numpy as np
 import pytest
+from PIL import Image
 
 from coralmeter.errors import CoralmeterError
 from coralmeter.extract import extract_scene
@@ -154,6 +155,41 @@ def test_sift_on_photos_doubled_finds_several_times_the_points_and_poses_no_bett
         assert errors["registered"] == 20 and errors["rotation_deg_median"] < 0.5, upsample
     assert found["never"]["first_octave"] == 0 and found["always"]["first_octave"] == -1
     assert found["always"]["points"] > 2 * found["never"]["points"]
+
+
+@pytest.fixture(scope="module")
+def underwater_photos(rendered):
+    """The photos with EXIF giving 0.75 of their focal length: an in-air focal length under water, behind a flat port."""
+    from coralmeter.reconstruct.photos import _camera_exif, exif_focal_px
+
+    folder = rendered / "underwater"
+    folder.mkdir()
+    for path in sorted((rendered / "photos").iterdir()):
+        image = Image.open(path)
+        focal = exif_focal_px(image.getexif(), *image.size)
+        image.save(folder / path.name, format="JPEG", quality=95, exif=_camera_exif(0.75 * focal, *image.size))
+    return folder
+
+
+def test_a_focal_length_that_does_not_fit_the_photos_is_refitted(rendered, sfm_scene, underwater_photos):
+    truth = [frame.camera for frame in load_scene(rendered / "render").frames]
+    # The EXIF's own focal length is kept: freed, it moves a little for a fit hardly better.
+    own = sfm_scene[1]["cameras"]["focal"]
+    assert not own["mismatch"] and not own["refitted"] and abs(own["factor"] - 1) < 0.1
+    assert own["reprojection_px"]["free"] > 0.95 * own["reprojection_px"]["given"]
+    found, cameras = {}, []
+    for refit in (True, True, False):
+        result = register_photos(underwater_photos, ReconstructOptions(sfm=SfmOptions(refit_focal=refit))).result
+        focal = [camera.fl_x / true.fl_x for camera, true in zip(result.cameras, truth) if camera is not None]
+        found[refit] = (result.report["focal"], float(np.median(focal)), result.report["reprojection_px"])
+        cameras.append([None if camera is None else camera.camera_to_world for camera in result.cameras])
+    assert all(a is None and b is None or np.array_equal(a, b) for a, b in zip(cameras[0], cameras[1]))  # refitted alike
+    (refitted, ratio, reprojection), (kept, kept_ratio, kept_reprojection) = found[True], found[False]
+    assert refitted["mismatch"] and refitted["agree"] and refitted["refitted"]
+    # Focal length and distance trade off on a small, plain colony (a right one moved 6 %, above): 25 % off before
+    assert abs(ratio - 1) < 0.12
+    assert reprojection < 0.7 * kept_reprojection
+    assert kept["mismatch"] and not kept["refitted"] and kept_ratio == pytest.approx(0.75, abs=1e-6)
 
 
 def test_the_same_photos_register_to_the_same_cameras_every_time(rendered):

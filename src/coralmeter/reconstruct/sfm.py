@@ -5,7 +5,10 @@ own choosing. The scene wants OpenGL camera-to-world matrices (`coralmeter.io.sc
 world with +Z up: the up direction is the normal of the plane the cameras lie in (a ring
 around the colony), signed so the cameras are above the colony, which sits at the origin
 (the point nearest all optical axes). Known intrinsics (EXIF, ``--focal-px``) are held fixed:
-letting COLMAP estimate focal lengths is much worse on thin colonies.
+letting COLMAP estimate focal lengths is much worse on thin colonies. A model made so is then checked: bundle
+adjustment with the focal lengths free, from that model, moves them all alike when they do not fit the photos (an
+in-air focal length under water behind a flat port is about 1.33 times too short), and they are refitted
+(:func:`check_focal`).
 """
 
 from __future__ import annotations
@@ -44,6 +47,16 @@ COLMAP_THREADS = 1
 order the threads finish, and the same photos gave other models from run to run (BENCHMARKS.md, "0.21.0")."""
 SCENE_CAMERA_DISTANCE = 2.5
 """Median camera distance from the colony in the reconstructed scene's units (rendered scenes have about this)."""
+FOCAL_TOLERANCE = 0.05
+"""Known focal lengths that bundle adjustment moves by more than this share (their median), and with
+:data:`FOCAL_GAIN`, do not fit the photos."""
+FOCAL_GAIN = 0.2
+"""... when freeing them also lowers the mean reprojection error by at least this share. Focal length and the cameras'
+distance trade off: on a small, plain colony bundle adjustment moved a right focal length by 6 % for a fit 1 % better,
+and a focal length 25 % short by 31 % for one 65 % better."""
+FOCAL_AGREEMENT = 0.03
+"""The photos' focal lengths, each freed, moved alike when their 5th-95th percentiles lie within this share of their
+median: one lens whose focal length was given wrong, not a model that bends."""
 
 
 @dataclass
@@ -72,6 +85,9 @@ class SfmOptions:
     (global mapping places such photos from their rotations alone, in models of a point or two)."""
     seed: int = 0
     """Random seed of COLMAP's estimators."""
+    refit_focal: bool = True
+    """Known focal lengths that do not fit the photos (freed, bundle adjustment moves them all alike by more than 5 %
+    for a fit a fifth better) are refitted; False keeps them as given and only reports it."""
 
     def validate(self) -> "SfmOptions":
         """Check the values and return self.
@@ -357,6 +373,11 @@ def run_sfm(image_dir: Path, names: list[str], intrinsics: list[Intrinsics | Non
         "intrinsics_fixed": int(sum(k is not None for k in intrinsics)), "first_octave": summary["first_octave"],
         "seconds": seconds,
     }
+    if "focal" in summary:
+        report["focal"] = summary["focal"]
+        if summary["focal"]["refitted"]:
+            logger.warning("the photos' focal length does not fit them: bundle adjustment moves it ×%.3f (%s); the "
+                           "cameras use the refitted one", summary["focal"]["factor"], FOCAL_CAUSE)
     logger.info("structure from motion: %d/%d photos registered by %s mapping, %.2f px, %.1f s", report["registered"],
                 len(names), summary["mapper"], summary["reprojection_px"], time.perf_counter() - started)
     return SfmResult(cameras=cameras, distortion=distortion, points=points, report=report)
@@ -416,7 +437,12 @@ def _best_model(pycolmap, database_path: Path, image_dir: Path, names: list[str]
             tried.append({"mapper": mapper, "first_octave": first_octave, "models": 0, "error": str(error)})
             continue
         for reconstruction in models.values():
+            focal = None
+            if known:
+                reconstruction, focal = check_focal(pycolmap, reconstruction, options)
             summary = _model_summary(reconstruction, names, options.min_photo_points)
+            if focal is not None:
+                summary["focal"] = focal
             summary["in_front"] = _cheirality(reconstruction)
             summary["mapper"] = mapper
             summary["first_octave"] = first_octave
@@ -429,6 +455,63 @@ def _best_model(pycolmap, database_path: Path, image_dir: Path, names: list[str]
         if best is not None and best[1]["registered"] == len(names):
             break
     return best
+
+
+FOCAL_CAUSE = "an in-air focal length under water, behind a flat port, is about 1.33 times too short"
+
+
+def check_focal(pycolmap, reconstruction, options: SfmOptions) -> tuple[Any, dict[str, Any]]:
+    """Whether a model's known focal lengths, held fixed while it was made, fit its photos.
+
+    Bundle adjustment of a copy with every registered photo's focal length free gives each one's factor from its
+    given value. When their median lies more than :data:`FOCAL_TOLERANCE` from 1, the fit is better by
+    :data:`FOCAL_GAIN` or more, and the factors agree (:data:`FOCAL_AGREEMENT`), the given focal lengths are wrong
+    alike: with ``options.refit_focal`` every one is
+    multiplied by the median and the model bundle-adjusted again with them held fixed at that.
+
+    Returns:
+        The model to use (the refitted copy, or ``reconstruction`` as it was) and the check: ``factor`` (the median),
+        ``spread`` (the factors' 5th and 95th percentiles over the median), ``given_px`` (the median focal length
+        given), ``mismatch``, ``agree``, ``refitted`` and ``reprojection_px`` (``given``, ``free``, and ``refitted``
+        when it was).
+    """
+    registered = sorted({image.camera_id for image in reconstruction.images.values() if image.has_pose})
+    given = {camera_id: np.array(reconstruction.cameras[camera_id].params, dtype=float) for camera_id in registered}
+    before = float(reconstruction.compute_mean_reprojection_error())
+    trial = pycolmap.Reconstruction(reconstruction)
+    _bundle_adjust(pycolmap, trial, options, refine_focal=True)
+    ratios = np.array([np.mean(np.array(trial.cameras[c].params[:2]) / given[c][:2]) for c in registered])
+    if not len(ratios) or not np.all(np.isfinite(ratios)):
+        return reconstruction, {"factor": 1.0, "spread": [1.0, 1.0], "given_px": None, "mismatch": False,
+                                "agree": False, "refitted": False, "reprojection_px": {"given": before}}
+    factor = float(np.median(ratios))
+    spread = [float(q) for q in np.quantile(ratios, [0.05, 0.95]) / factor]
+    check = {"factor": factor, "spread": spread, "given_px": float(np.median([g[0] for g in given.values()])),
+             "mismatch": False, "agree": max(abs(spread[0] - 1.0), abs(spread[1] - 1.0)) <= FOCAL_AGREEMENT,
+             "refitted": False,
+             "reprojection_px": {"given": before, "free": float(trial.compute_mean_reprojection_error())}}
+    check["mismatch"] = abs(factor - 1.0) > FOCAL_TOLERANCE and \
+        check["reprojection_px"]["free"] <= (1.0 - FOCAL_GAIN) * before
+    if not (check["mismatch"] and check["agree"] and options.refit_focal):
+        return reconstruction, check
+    for camera_id in registered:
+        params = given[camera_id].copy()
+        params[:2] *= factor
+        trial.cameras[camera_id].params = params
+    _bundle_adjust(pycolmap, trial, options, refine_focal=False)
+    check["refitted"] = True
+    check["reprojection_px"]["refitted"] = float(trial.compute_mean_reprojection_error())
+    return trial, check
+
+
+def _bundle_adjust(pycolmap, reconstruction, options: SfmOptions, refine_focal: bool) -> None:
+    adjustment = pycolmap.BundleAdjustmentOptions()
+    adjustment.refine_focal_length = refine_focal
+    adjustment.refine_principal_point = False
+    adjustment.refine_extra_params = options.camera_model == "OPENCV"
+    adjustment.print_summary = False
+    adjustment.ceres.solver_options.num_threads = COLMAP_THREADS  # the same photos, the same cameras
+    pycolmap.bundle_adjustment(reconstruction, adjustment)
 
 
 def _why_not(tried: dict[str, Any]) -> str:

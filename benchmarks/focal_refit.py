@@ -1,0 +1,173 @@
+"""Photos whose EXIF focal length is wrong, as an underwater camera's is: what `predict` answers, with the refit and
+without it.
+
+    python benchmarks/focal_refit.py --out /work/data/focal --target aruco:4x4:3cm \\
+        --photos /tmp/demo/photos --truth /tmp/demo/predictions.csv --factors 1.0 0.75 --kept 0.75
+
+Each colony folder of ``--photos`` (a folder of photo folders, as ``coralmeter demo`` writes them; or
+``--rendered DATASET``: its photo-like scenes exported as photos with their EXIF focal lengths) is written
+again with every photo's EXIF focal length times each of ``--factors`` (0.75: a camera behind a flat port under
+water, whose in-air focal length is 1.33 times too short), and measured by ``coralmeter predict --json`` with the
+photos' own focal length check (``--kept``: also with ``--photos.sfm.no-refit-focal``). Answers are kept as
+``OUT/<factor>[_kept]/<colony>.json`` and reused by a rerun. Prints, per run, how far the cameras' focal length lies
+from the truth (the factor 1.0 photos' EXIF), the paired shift of each answer from the factor 1.0 answer, the errors
+against ``--truth`` (a ``predictions.csv`` of the colonies in cm: ``coralmeter demo``'s), the warnings and the seconds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+from coralmeter.io.atomic import write_text
+from coralmeter.reconstruct.photos import _camera_exif, exif_focal_px, export_photos
+
+TARGETS = ("volume", "surface_area")
+
+
+def _colonies(args) -> dict[str, Path]:
+    if args.photos is not None:
+        return {folder.name: folder for folder in sorted(args.photos.iterdir()) if folder.is_dir()}
+    from coralmeter.io.dataset import Dataset
+
+    dataset = Dataset(args.rendered).require()
+    exported = args.out / "photos"
+    folders = {}
+    for record in dataset.records():
+        folder = exported / record.id
+        if not folder.is_dir():
+            export_photos(dataset.scene_dir(record.id), folder)
+        folders[record.id] = folder
+    return folders
+
+
+def _with_focal(source: Path, out: Path, factor: float) -> None:
+    """``source``'s photos with their EXIF focal length times ``factor`` (written whole, then renamed)."""
+    partial = out.with_name(out.name + ".partial")
+    shutil.rmtree(partial, ignore_errors=True)
+    partial.mkdir(parents=True)
+    for path in sorted(source.iterdir()):
+        if path.suffix.lower() not in (".jpg", ".jpeg", ".png"):
+            continue
+        image = Image.open(path)
+        focal = exif_focal_px(image.getexif(), *image.size)
+        image.convert("RGB").save(partial / f"{path.stem}.jpg", format="JPEG", quality=95,
+                                  exif=_camera_exif(focal * factor, *image.size))
+    partial.rename(out)
+
+
+def _measure(photos: Path, target: str, kept: bool, answer: Path) -> dict:
+    with tempfile.TemporaryDirectory(prefix="focal-") as scratch:
+        command = [sys.executable, "-m", "coralmeter.cli", "predict", str(photos), "--photos.target", target, "--json",
+                   "--no-cache", "--scene-out", str(Path(scratch) / "scene")]
+        if kept:
+            command.append("--photos.sfm.no-refit-focal")
+        started = time.perf_counter()
+        run = subprocess.run(command, capture_output=True, text=True)
+        seconds = time.perf_counter() - started
+        if run.returncode != 0:
+            result = {"error": (run.stderr.strip().splitlines() or ["?"])[-1], "seconds": seconds}
+        else:
+            result = json.loads(run.stdout.strip().splitlines()[-1])
+            result["seconds"] = seconds
+            transforms = json.loads((Path(scratch) / "scene" / "transforms.json").read_text())
+            result["focal_px"] = float(np.median([frame.get("fl_x", transforms.get("fl_x"))
+                                                  for frame in transforms["frames"]]))
+            result["read_width"] = int(transforms["frames"][0].get("w", transforms.get("w")))
+            result["focal_check"] = transforms["coralmeter_reconstruct"]["cameras"].get("focal")
+    write_text(answer, json.dumps(result) + "\n")
+    return result
+
+
+def _true_focal(folder: Path, width: int) -> float:
+    """The median EXIF focal length of the unaltered photos, at a read width of ``width`` pixels."""
+    values = []
+    for path in sorted(folder.iterdir()):
+        if path.suffix.lower() in (".jpg", ".jpeg", ".png"):
+            image = Image.open(path)
+            values.append(exif_focal_px(image.getexif(), *image.size) * width / image.size[0])
+    return float(np.median(values))
+
+
+def _mean_se(values: list[float]) -> str:
+    values = np.asarray(values, float)
+    if not len(values):
+        return "—"
+    se = values.std(ddof=1) / np.sqrt(len(values)) if len(values) > 1 else 0.0
+    return f"{values.mean():+.1f} ± {se:.1f}"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--photos", type=Path, help="a folder of colony photo folders")
+    source.add_argument("--rendered", type=Path, help="a dataset of photo-like renders, exported as photos")
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--target", required=True, help="the scale target, as predict's --photos.target")
+    parser.add_argument("--factors", type=float, nargs="+", default=[1.0, 0.75])
+    parser.add_argument("--kept", type=float, nargs="*", default=[], help="factors also measured without the refit")
+    parser.add_argument("--truth", type=Path, help="predictions.csv with the colonies' true volume and area in cm")
+    args = parser.parse_args()
+    if 1.0 not in args.factors:
+        parser.error("--factors must include 1.0, the photos as taken, which every other run is paired with")
+    colonies = _colonies(args)
+    truth = {}
+    if args.truth is not None:
+        with args.truth.open() as handle:
+            truth = {row["id"]: {t: float(row[t]) for t in TARGETS} for row in csv.DictReader(handle)}
+    runs = [(factor, False) for factor in args.factors] + [(factor, True) for factor in args.kept]
+    answers: dict[tuple[float, bool], dict[str, dict]] = {}
+    for factor, kept in runs:
+        label = f"{factor:g}" + ("_kept" if kept else "")
+        answers[factor, kept] = {}
+        for name, folder in colonies.items():
+            answer = args.out / label / f"{name}.json"
+            if answer.is_file():
+                answers[factor, kept][name] = json.loads(answer.read_text())
+                continue
+            photos = folder
+            if factor != 1.0:
+                photos = args.out / "photos_focal" / f"{factor:g}" / name
+                if not photos.is_dir():
+                    _with_focal(folder, photos, factor)
+            print(f"{label} {name} …", file=sys.stderr, flush=True)
+            answers[factor, kept][name] = _measure(photos, args.target, kept, answer)
+    base = answers[1.0, False]
+    print(f"{len(colonies)} colonies; shifts are paired with the photos as taken (± 1 standard error), in %")
+    print("| EXIF focal × | refit | answered | cameras' focal / true: median (range) | refitted | volume shift · "
+          "mean abs | area shift · mean abs | volume / area MAPE vs truth | warnings | seconds (median) |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for (factor, kept), found in answers.items():
+        good = {n: a for n, a in found.items() if "error" not in a}
+        ratios = [a["focal_px"] / _true_focal(colonies[n], a["read_width"]) for n, a in good.items()]
+        refitted = sum(bool((a.get("focal_check") or {}).get("refitted")) for a in good.values())
+        shifts = {t: [100 * (a[t] / base[n][t] - 1) for n, a in good.items() if "error" not in base.get(n, {"error": 1})]
+                  for t in TARGETS}
+        errors = {t: [100 * abs(a[t] / truth[n][t] - 1) for n, a in good.items() if n in truth] for t in TARGETS}
+        codes = Counter(w["code"] for a in good.values() for w in a["warnings"])
+        mape = " / ".join(f"{np.mean(errors[t]):.1f}" for t in TARGETS) if errors["volume"] else "—"
+        ratio = f"{np.median(ratios):.3f} ({min(ratios):.3f}–{max(ratios):.3f})" if ratios else "—"
+        print(f"| {factor:g} | {'no' if kept else 'yes'} | {len(good)}/{len(found)} | {ratio} | {refitted} | "
+              + " | ".join(f"{_mean_se(shifts[t])} · {np.mean(np.abs(shifts[t])):.1f}" if shifts[t] else "—"
+                           for t in TARGETS)
+              + f" | {mape} | {', '.join(f'{c} ×{k}' for c, k in sorted(codes.items())) or 'none'} | "
+              f"{np.median([a['seconds'] for a in found.values()]):.0f} |")
+    for (factor, kept), found in answers.items():
+        for name, answer in found.items():
+            if "error" in answer:
+                print(f"{factor:g}{' kept' if kept else ''} {name}: refused: {answer['error']}")
+
+
+if __name__ == "__main__":
+    main()
