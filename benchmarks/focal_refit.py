@@ -2,14 +2,20 @@
 without it.
 
     python benchmarks/focal_refit.py --out /work/data/focal --target aruco:4x4:3cm \\
-        --photos /tmp/demo/photos --truth /tmp/demo/predictions.csv --factors 1.0 0.75 --kept 0.75
+        --photos /tmp/demo/photos --truth /tmp/demo/predictions.csv --factors 1.0 0.75 --kept 0.75 \\
+        --flat-port PINHOLE OPENCV --limit 300
 
 Each colony folder of ``--photos`` (a folder of photo folders, as ``coralmeter demo`` writes them; or
 ``--rendered DATASET``: its photo-like scenes exported as photos with their EXIF focal lengths) is written
 again with every photo's EXIF focal length times each of ``--factors`` (0.75: a camera behind a flat port under
 water, whose in-air focal length is 1.33 times too short), and measured by ``coralmeter predict --json`` with the
-photos' own focal length check (``--kept``: also with ``--photos.sfm.no-refit-focal``). Answers are kept as
-``OUT/<factor>[_kept]/<colony>.json`` and reused by a rerun. Prints, per run, how far the cameras' focal length lies
+photos' own focal length check (``--kept``: also with ``--photos.sfm.no-refit-focal``). ``--flat-port`` adds the
+photos as a camera behind a flat port under water takes them: each rendered pinhole photo bent by refraction (Snell,
+water's index 1.333), as a pinhole of focal length F / 1.333 in air sees the scene through the port, with that in-air
+focal length in its EXIF: measured with the pinhole lens model (``--flat-port PINHOLE``: run ``flat``) and with
+distortion refined (``OPENCV``: run ``flat_opencv``, ``--photos.sfm.camera-model OPENCV``). A colony not answered
+within ``--limit`` seconds counts as not answered. Answers are kept as ``OUT/<run>/<colony>.json`` and reused by a
+rerun. Prints, per run, how far the cameras' focal length lies
 from the truth (the factor 1.0 photos' EXIF), the paired shift of each answer from the factor 1.0 answer, the errors
 against ``--truth`` (a ``predictions.csv`` of the colonies in cm: ``coralmeter demo``'s), the warnings and the seconds.
 """
@@ -52,8 +58,12 @@ def _colonies(args) -> dict[str, Path]:
     return folders
 
 
-def _with_focal(source: Path, out: Path, factor: float) -> None:
-    """``source``'s photos with their EXIF focal length times ``factor`` (written whole, then renamed)."""
+WATER_INDEX = 1.333
+
+
+def _rewritten(source: Path, out: Path, change) -> None:
+    """``source``'s photos, each as ``change(image, EXIF focal px)`` gives it with the EXIF focal length it gives
+    (written whole, then renamed)."""
     partial = out.with_name(out.name + ".partial")
     shutil.rmtree(partial, ignore_errors=True)
     partial.mkdir(parents=True)
@@ -61,20 +71,47 @@ def _with_focal(source: Path, out: Path, factor: float) -> None:
         if path.suffix.lower() not in (".jpg", ".jpeg", ".png"):
             continue
         image = Image.open(path)
-        focal = exif_focal_px(image.getexif(), *image.size)
-        image.convert("RGB").save(partial / f"{path.stem}.jpg", format="JPEG", quality=95,
-                                  exif=_camera_exif(focal * factor, *image.size))
+        changed, focal = change(image, exif_focal_px(image.getexif(), *image.size))
+        changed.convert("RGB").save(partial / f"{path.stem}.jpg", format="JPEG", quality=95,
+                                    exif=_camera_exif(focal, *image.size))
     partial.rename(out)
 
 
-def _measure(photos: Path, target: str, kept: bool, answer: Path) -> dict:
+def _flat_port(image: Image.Image, focal_px: float) -> tuple[Image.Image, float]:
+    """What a camera of focal length ``focal_px`` / :data:`WATER_INDEX` in air (returned) sees through a flat port
+    under water, given the pinhole photo of focal length ``focal_px`` of the same scene (principal point at the
+    centre)."""
+    import cv2
+
+    pixels = np.asarray(image.convert("RGB"), np.float32)
+    height, width = pixels.shape[:2]
+    v, u = np.mgrid[0:height, 0:width].astype(np.float64) + 0.5
+    dx, dy = u - width / 2, v - height / 2
+    radius = np.hypot(dx, dy)
+    in_air = np.arctan(radius * WATER_INDEX / focal_px)
+    in_water = np.arcsin(np.sin(in_air) / WATER_INDEX)
+    scale = np.where(radius > 0, focal_px * np.tan(in_water) / np.maximum(radius, 1e-9), 1.0)
+    map_x = (width / 2 + dx * scale - 0.5).astype(np.float32)
+    map_y = (height / 2 + dy * scale - 0.5).astype(np.float32)
+    bent = cv2.remap(pixels, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+    return Image.fromarray(np.clip(bent + 0.5, 0, 255).astype(np.uint8)), focal_px / WATER_INDEX
+
+
+def _measure(photos: Path, target: str, kept: bool, answer: Path, extra: tuple[str, ...] = (),
+             limit: float = 600.0) -> dict:
     with tempfile.TemporaryDirectory(prefix="focal-") as scratch:
         command = [sys.executable, "-m", "coralmeter.cli", "predict", str(photos), "--photos.target", target, "--json",
                    "--no-cache", "--scene-out", str(Path(scratch) / "scene")]
         if kept:
             command.append("--photos.sfm.no-refit-focal")
+        command += list(extra)
         started = time.perf_counter()
-        run = subprocess.run(command, capture_output=True, text=True)
+        try:
+            run = subprocess.run(command, capture_output=True, text=True, timeout=limit)
+        except subprocess.TimeoutExpired:
+            result = {"error": f"no answer within {limit:g} s", "seconds": limit}
+            write_text(answer, json.dumps(result) + "\n")
+            return result
         seconds = time.perf_counter() - started
         if run.returncode != 0:
             result = {"error": (run.stderr.strip().splitlines() or ["?"])[-1], "seconds": seconds}
@@ -118,6 +155,11 @@ def main() -> None:
     parser.add_argument("--factors", type=float, nargs="+", default=[1.0, 0.75])
     parser.add_argument("--kept", type=float, nargs="*", default=[], help="factors also measured without the refit")
     parser.add_argument("--truth", type=Path, help="predictions.csv with the colonies' true volume and area in cm")
+    parser.add_argument("--limit", type=float, default=600.0, help="seconds a colony may take before it counts as "
+                        "not answered")
+    parser.add_argument("--flat-port", nargs="*", choices=("PINHOLE", "OPENCV"), default=[],
+                        help="also the photos as a camera behind a flat port under water takes them, measured with "
+                             "these lens models")
     args = parser.parse_args()
     if 1.0 not in args.factors:
         parser.error("--factors must include 1.0, the photos as taken, which every other run is paired with")
@@ -126,29 +168,35 @@ def main() -> None:
     if args.truth is not None:
         with args.truth.open() as handle:
             truth = {row["id"]: {t: float(row[t]) for t in TARGETS} for row in csv.DictReader(handle)}
-    runs = [(factor, False) for factor in args.factors] + [(factor, True) for factor in args.kept]
-    answers: dict[tuple[float, bool], dict[str, dict]] = {}
-    for factor, kept in runs:
-        label = f"{factor:g}" + ("_kept" if kept else "")
-        answers[factor, kept] = {}
+    runs = [(f"{factor:g}", factor, False, ()) for factor in args.factors]
+    runs += [(f"{factor:g}_kept", factor, True, ()) for factor in args.kept]
+    if "PINHOLE" in args.flat_port:
+        runs.append(("flat", "flat", False, ()))
+    if "OPENCV" in args.flat_port:
+        runs.append(("flat_opencv", "flat", False, ("--photos.sfm.camera-model", "OPENCV")))
+    answers: dict[str, dict[str, dict]] = {}
+    for label, factor, kept, extra in runs:
+        answers[label] = {}
         for name, folder in colonies.items():
             answer = args.out / label / f"{name}.json"
             if answer.is_file():
-                answers[factor, kept][name] = json.loads(answer.read_text())
+                answers[label][name] = json.loads(answer.read_text())
                 continue
             photos = folder
             if factor != 1.0:
-                photos = args.out / "photos_focal" / f"{factor:g}" / name
+                photos = args.out / "photos_focal" / f"{factor:g}" / name if factor != "flat" else \
+                    args.out / "photos_flat_port" / name
                 if not photos.is_dir():
-                    _with_focal(folder, photos, factor)
+                    _rewritten(folder, photos, _flat_port if factor == "flat"
+                               else lambda image, focal, by=factor: (image, focal * by))
             print(f"{label} {name} …", file=sys.stderr, flush=True)
-            answers[factor, kept][name] = _measure(photos, args.target, kept, answer)
-    base = answers[1.0, False]
+            answers[label][name] = _measure(photos, args.target, kept, answer, extra, args.limit)
+    base = answers["1"]
     print(f"{len(colonies)} colonies; shifts are paired with the photos as taken (± 1 standard error), in %")
-    print("| EXIF focal × | refit | answered | cameras' focal / true: median (range) | refitted | volume shift · "
+    print("| photos | refit | answered | cameras' focal / true: median (range) | refitted | volume shift · "
           "mean abs | area shift · mean abs | volume / area MAPE vs truth | warnings | seconds (median) |")
     print("|---|---|---|---|---|---|---|---|---|---|")
-    for (factor, kept), found in answers.items():
+    for (label, factor, kept, extra), found in zip(runs, answers.values()):
         good = {n: a for n, a in found.items() if "error" not in a}
         ratios = [a["focal_px"] / _true_focal(colonies[n], a["read_width"]) for n, a in good.items()]
         refitted = sum(bool((a.get("focal_check") or {}).get("refitted")) for a in good.values())
@@ -158,15 +206,16 @@ def main() -> None:
         codes = Counter(w["code"] for a in good.values() for w in a["warnings"])
         mape = " / ".join(f"{np.mean(errors[t]):.1f}" for t in TARGETS) if errors["volume"] else "—"
         ratio = f"{np.median(ratios):.3f} ({min(ratios):.3f}–{max(ratios):.3f})" if ratios else "—"
-        print(f"| {factor:g} | {'no' if kept else 'yes'} | {len(good)}/{len(found)} | {ratio} | {refitted} | "
+        photos = "flat port" + (", OPENCV" if extra else "") if factor == "flat" else f"EXIF focal ×{factor:g}"
+        print(f"| {photos} | {'no' if kept else 'yes'} | {len(good)}/{len(found)} | {ratio} | {refitted} | "
               + " | ".join(f"{_mean_se(shifts[t])} · {np.mean(np.abs(shifts[t])):.1f}" if shifts[t] else "—"
                            for t in TARGETS)
               + f" | {mape} | {', '.join(f'{c} ×{k}' for c, k in sorted(codes.items())) or 'none'} | "
               f"{np.median([a['seconds'] for a in found.values()]):.0f} |")
-    for (factor, kept), found in answers.items():
+    for label, found in answers.items():
         for name, answer in found.items():
             if "error" in answer:
-                print(f"{factor:g}{' kept' if kept else ''} {name}: refused: {answer['error']}")
+                print(f"{label} {name}: refused: {answer['error']}")
 
 
 if __name__ == "__main__":

@@ -1,6 +1,5 @@
 """benchmarks/photo_degrade.py: the same cameras, the photos spoilt as asked, the same images on a rerun."""
 
-import importlib.util
 import json
 import subprocess
 import sys
@@ -11,15 +10,9 @@ import pytest
 from PIL import Image
 
 from coralmeter.io.dataset import CoralRecord, Dataset
+from benchmark_scripts import BENCHMARKS, load
 
-SCRIPT = Path(__file__).parents[1] / "benchmarks" / "photo_degrade.py"
-
-
-def _module():
-    spec = importlib.util.spec_from_file_location("photo_degrade", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+SCRIPT = BENCHMARKS / "photo_degrade.py"
 
 
 def _photo_dataset(root: Path, forms: list[str]) -> Dataset:
@@ -89,7 +82,7 @@ def test_a_rerun_skips_written_colonies_and_clean_keeps_the_pixels(tmp_path):
 
 @pytest.mark.parametrize("variant", ["jpeg", "noise", "blur", "water", "exposure", "all"])
 def test_every_variant_changes_a_photo_and_keeps_its_size(variant):
-    degrade = _module()
+    degrade = load("photo_degrade")
     image = np.random.default_rng(1).integers(0, 256, (20, 30, 3), dtype=np.uint8)
     spoilt = degrade.degrade(image, variant, np.random.default_rng(2))
     assert spoilt.shape == image.shape and spoilt.dtype == np.uint8
@@ -97,7 +90,7 @@ def test_every_variant_changes_a_photo_and_keeps_its_size(variant):
 
 
 def test_interior_holes_count_background_inside_the_mask_only():
-    degrade = _module()
+    degrade = load("photo_degrade")
     mask = np.zeros((20, 30), bool)
     mask[2:18, 2:28] = True
     assert degrade.interior_holes(mask) == 0

@@ -151,9 +151,13 @@ def test_photos_that_did_not_register_are_named(scene_dir):
       "refitted": True}, "focal_refitted", "(509 px at the size the photos were read) did not fit them: bundle "
                                            "adjustment moved it ×1.31, and the cameras use that"),
     ({"factor": 1.314, "spread": [0.988, 1.004], "given_px": 509.0, "mismatch": True, "agree": True,
+      "refitted": True, "camera_model": "PINHOLE"}, "focal_refitted", "with --sfm.camera-model OPENCV too"),
+    ({"factor": 1.314, "spread": [0.988, 1.004], "given_px": 509.0, "mismatch": True, "agree": True,
+      "refitted": True, "camera_model": "OPENCV"}, "focal_refitted", "the cameras use that"),
+    ({"factor": 1.314, "spread": [0.988, 1.004], "given_px": 509.0, "mismatch": True, "agree": True,
       "refitted": False}, "focal_mismatch", "kept as given (--sfm.no-refit-focal)"),
-    ({"factor": 1.2, "spread": [0.9, 1.1], "given_px": 509.0, "mismatch": True, "agree": False,
-      "refitted": False}, "focal_mismatch", "moved unlike (from ×1.08 to ×1.32)"),
+    ({"factor": 1.2, "spread": [0.7, 1.1], "given_px": 509.0, "mismatch": True, "agree": False,
+      "refitted": False}, "focal_mismatch", "moved unlike (from ×0.84 to ×1.32)"),
 ])
 def test_a_focal_length_that_did_not_fit_the_photos_is_named(scene_dir, check, code, says):
     scene = load_scene(scene_dir)
@@ -162,6 +166,8 @@ def test_a_focal_length_that_did_not_fit_the_photos_is_named(scene_dir, check, c
     assert _codes(warnings) == ([code] if code else [])
     if says:
         assert says in warnings[0]["message"]
+    if check.get("camera_model") == "OPENCV":
+        assert "OPENCV" not in warnings[0]["message"]
 
 
 def test_a_photo_scene_whose_colony_spans_other_pixels_than_the_training_photos_is_capture_differs(scene_dir,

@@ -1,3 +1,3 @@
 """coralmeter: coral volume and surface area from sparse multi-view images."""
 
-__version__ = "0.32.0"
+__version__ = "0.33.0"

@@ -205,9 +205,13 @@ def _focal(scene: Scene) -> list[WarningEntry]:
     factor, given = float(check["factor"]), check.get("given_px")
     stated = f" ({given:.0f} px at the size the photos were read)" if isinstance(given, (int, float)) else ""
     if check.get("refitted"):
+        port = ("; under water behind a flat port, reconstruct them with --sfm.camera-model OPENCV too, for the port "
+                "bends the photo as well (pincushion), which a pinhole camera cannot follow"
+                if check.get("camera_model", "PINHOLE") == "PINHOLE" else "")
         return [warning("focal_refitted", f"the photos' focal length{stated} did not fit them: bundle adjustment moved "
-                                          f"it ×{factor:.2f}, and the cameras use that ({FOCAL_CAUSE}); if the photos "
-                                          "were not taken under water, check the camera's EXIF, or give --focal-px")]
+                                          f"it ×{factor:.2f}, and the cameras use that ({FOCAL_CAUSE}){port}; if the "
+                                          "photos were not taken under water, check the camera's EXIF, or give "
+                                          "--focal-px")]
     why = ("kept as given (--sfm.no-refit-focal)" if check.get("agree")
            else "kept, for the photos' own focal lengths moved unlike (from "
                 f"×{factor * check['spread'][0]:.2f} to ×{factor * check['spread'][1]:.2f})")

@@ -54,9 +54,12 @@ FOCAL_GAIN = 0.2
 """... when freeing them also lowers the mean reprojection error by at least this share. Focal length and the cameras'
 distance trade off: on a small, plain colony bundle adjustment moved a right focal length by 6 % for a fit 1 % better,
 and a focal length 25 % short by 31 % for one 65 % better."""
-FOCAL_AGREEMENT = 0.03
-"""The photos' focal lengths, each freed, moved alike when their 5th-95th percentiles lie within this share of their
-median: one lens whose focal length was given wrong, not a model that bends."""
+FOCAL_AGREEMENT = 0.05
+"""The photos' focal lengths, each freed, moved alike when no more than this share of them moved the other way from
+1 than their median (one lens whose focal length was given wrong, not two cameras of which one was). Each photo's
+own moves by several per cent about the median on a branching colony."""
+FOCAL_CAUSE = "an in-air focal length under water, behind a flat port, is about 1.33 times too short"
+"""Why known focal lengths most often do not fit, for the warnings."""
 
 
 @dataclass
@@ -457,23 +460,20 @@ def _best_model(pycolmap, database_path: Path, image_dir: Path, names: list[str]
     return best
 
 
-FOCAL_CAUSE = "an in-air focal length under water, behind a flat port, is about 1.33 times too short"
-
-
 def check_focal(pycolmap, reconstruction, options: SfmOptions) -> tuple[Any, dict[str, Any]]:
     """Whether a model's known focal lengths, held fixed while it was made, fit its photos.
 
     Bundle adjustment of a copy with every registered photo's focal length free gives each one's factor from its
     given value. When their median lies more than :data:`FOCAL_TOLERANCE` from 1, the fit is better by
-    :data:`FOCAL_GAIN` or more, and the factors agree (:data:`FOCAL_AGREEMENT`), the given focal lengths are wrong
-    alike: with ``options.refit_focal`` every one is
+    :data:`FOCAL_GAIN` or more, and the factors agree (:data:`FOCAL_AGREEMENT`: their 5th and 95th percentiles on
+    the median's side of 1), the given focal lengths are wrong alike: with ``options.refit_focal`` every one is
     multiplied by the median and the model bundle-adjusted again with them held fixed at that.
 
     Returns:
         The model to use (the refitted copy, or ``reconstruction`` as it was) and the check: ``factor`` (the median),
         ``spread`` (the factors' 5th and 95th percentiles over the median), ``given_px`` (the median focal length
-        given), ``mismatch``, ``agree``, ``refitted`` and ``reprojection_px`` (``given``, ``free``, and ``refitted``
-        when it was).
+        given), ``camera_model``, ``mismatch``, ``agree``, ``refitted`` and ``reprojection_px`` (``given``,
+        ``free``, and ``refitted`` when it was).
     """
     registered = sorted({image.camera_id for image in reconstruction.images.values() if image.has_pose})
     given = {camera_id: np.array(reconstruction.cameras[camera_id].params, dtype=float) for camera_id in registered}
@@ -485,10 +485,10 @@ def check_focal(pycolmap, reconstruction, options: SfmOptions) -> tuple[Any, dic
         return reconstruction, {"factor": 1.0, "spread": [1.0, 1.0], "given_px": None, "mismatch": False,
                                 "agree": False, "refitted": False, "reprojection_px": {"given": before}}
     factor = float(np.median(ratios))
-    spread = [float(q) for q in np.quantile(ratios, [0.05, 0.95]) / factor]
+    spread = [float(q) for q in np.quantile(ratios, [FOCAL_AGREEMENT, 1.0 - FOCAL_AGREEMENT]) / factor]
     check = {"factor": factor, "spread": spread, "given_px": float(np.median([g[0] for g in given.values()])),
-             "mismatch": False, "agree": max(abs(spread[0] - 1.0), abs(spread[1] - 1.0)) <= FOCAL_AGREEMENT,
-             "refitted": False,
+             "camera_model": options.camera_model, "mismatch": False,
+             "agree": bool(factor * spread[0] > 1.0 if factor > 1.0 else factor * spread[1] < 1.0), "refitted": False,
              "reprojection_px": {"given": before, "free": float(trial.compute_mean_reprojection_error())}}
     check["mismatch"] = abs(factor - 1.0) > FOCAL_TOLERANCE and \
         check["reprojection_px"]["free"] <= (1.0 - FOCAL_GAIN) * before
