@@ -109,11 +109,11 @@ def _measure(photos: Path, target: str, kept: bool, answer: Path, extra: tuple[s
         try:
             run = subprocess.run(command, capture_output=True, text=True, timeout=limit)
         except subprocess.TimeoutExpired:
-            result = {"error": f"no answer within {limit:g} s", "seconds": limit}
-            write_text(answer, json.dumps(result) + "\n")
-            return result
+            run = None
         seconds = time.perf_counter() - started
-        if run.returncode != 0:
+        if run is None:
+            result = {"error": f"no answer within {limit:g} s", "seconds": limit}
+        elif run.returncode != 0:
             result = {"error": (run.stderr.strip().splitlines() or ["?"])[-1], "seconds": seconds}
         else:
             result = json.loads(run.stdout.strip().splitlines()[-1])
@@ -168,14 +168,19 @@ def main() -> None:
     if args.truth is not None:
         with args.truth.open() as handle:
             truth = {row["id"]: {t: float(row[t]) for t in TARGETS} for row in csv.DictReader(handle)}
-    runs = [(f"{factor:g}", factor, False, ()) for factor in args.factors]
-    runs += [(f"{factor:g}_kept", factor, True, ()) for factor in args.kept]
+    # Each run: its label, the photos it reads (a folder under OUT and how they are rewritten; None: as taken),
+    # whether the refit is turned off, and predict's further options.
+    def scaled(factor: float):
+        return None if factor == 1.0 else (f"photos_focal/{factor:g}", lambda image, focal: (image, focal * factor))
+
+    runs = [(f"{factor:g}", scaled(factor), False, ()) for factor in args.factors]
+    runs += [(f"{factor:g}_kept", scaled(factor), True, ()) for factor in args.kept]
     if "PINHOLE" in args.flat_port:
-        runs.append(("flat", "flat", False, ()))
+        runs.append(("flat", ("photos_flat_port", _flat_port), False, ()))
     if "OPENCV" in args.flat_port:
-        runs.append(("flat_opencv", "flat", False, ("--photos.sfm.camera-model", "OPENCV")))
+        runs.append(("flat_opencv", ("photos_flat_port", _flat_port), False, ("--photos.sfm.camera-model", "OPENCV")))
     answers: dict[str, dict[str, dict]] = {}
-    for label, factor, kept, extra in runs:
+    for label, rewrite, kept, extra in runs:
         answers[label] = {}
         for name, folder in colonies.items():
             answer = args.out / label / f"{name}.json"
@@ -183,12 +188,10 @@ def main() -> None:
                 answers[label][name] = json.loads(answer.read_text())
                 continue
             photos = folder
-            if factor != 1.0:
-                photos = args.out / "photos_focal" / f"{factor:g}" / name if factor != "flat" else \
-                    args.out / "photos_flat_port" / name
+            if rewrite is not None:
+                photos = args.out / rewrite[0] / name
                 if not photos.is_dir():
-                    _rewritten(folder, photos, _flat_port if factor == "flat"
-                               else lambda image, focal, by=factor: (image, focal * by))
+                    _rewritten(folder, photos, rewrite[1])
             print(f"{label} {name} …", file=sys.stderr, flush=True)
             answers[label][name] = _measure(photos, args.target, kept, answer, extra, args.limit)
     base = answers["1"]
@@ -196,7 +199,8 @@ def main() -> None:
     print("| photos | refit | answered | cameras' focal / true: median (range) | refitted | volume shift · "
           "mean abs | area shift · mean abs | volume / area MAPE vs truth | warnings | seconds (median) |")
     print("|---|---|---|---|---|---|---|---|---|---|")
-    for (label, factor, kept, extra), found in zip(runs, answers.values()):
+    for label, found in answers.items():
+        kept = label.endswith("_kept")
         good = {n: a for n, a in found.items() if "error" not in a}
         ratios = [a["focal_px"] / _true_focal(colonies[n], a["read_width"]) for n, a in good.items()]
         refitted = sum(bool((a.get("focal_check") or {}).get("refitted")) for a in good.values())
@@ -206,7 +210,8 @@ def main() -> None:
         codes = Counter(w["code"] for a in good.values() for w in a["warnings"])
         mape = " / ".join(f"{np.mean(errors[t]):.1f}" for t in TARGETS) if errors["volume"] else "—"
         ratio = f"{np.median(ratios):.3f} ({min(ratios):.3f}–{max(ratios):.3f})" if ratios else "—"
-        photos = "flat port" + (", OPENCV" if extra else "") if factor == "flat" else f"EXIF focal ×{factor:g}"
+        photos = {"flat": "flat port", "flat_opencv": "flat port, OPENCV"}.get(label) or \
+            f"EXIF focal ×{label.removesuffix('_kept')}"
         print(f"| {photos} | {'no' if kept else 'yes'} | {len(good)}/{len(found)} | {ratio} | {refitted} | "
               + " | ".join(f"{_mean_se(shifts[t])} · {np.mean(np.abs(shifts[t])):.1f}" if shifts[t] else "—"
                            for t in TARGETS)
